@@ -11,6 +11,11 @@
 // A hit is reported when the first surface along the ray is at Euclidean distance <= range
 // (a RealSense reports z-depth; the Euclidean limit is slightly shorter at the image corners).
 // No noise, no dropouts: sensing errors are not what this simulation studies.
+//
+// Moving obstacles (issue 9): the second scan() overload also casts against MovingBoxes at the
+// frame's time and labels every hit with what it hit (the box's index, -1 for a trunk or the
+// ground). The label is a simplification: a real depth camera gives no object identity, and a
+// predictive planner would have to segment moving points itself (docs/reproduction.md).
 
 #include <algorithm>
 #include <cmath>
@@ -21,6 +26,7 @@
 #include "understory/core/status.hpp"
 #include "understory/core/types.hpp"
 #include "understory/field/trunk.hpp"
+#include "understory/sim/moving_box.hpp"
 
 namespace understory {
 
@@ -122,11 +128,53 @@ class DepthCamera {
   /// `hits` and the internal candidate list have reached their working sizes.
   Status scan(const std::vector<Trunk<Scalar>>& trunks, std::optional<Scalar> ground_height,
               const Vec3& position, Scalar yaw, std::vector<Vec3>& hits) {
+    return scan_impl(trunks, ground_height, nullptr, 0, Scalar(0), position, yaw, hits, nullptr);
+  }
+
+  /// As above, with moving boxes placed at `time` (s) as well. `labels` (may be null) is
+  /// cleared and receives one entry per hit: the index of the box the ray hit first, or -1 for
+  /// a trunk or the ground. non_finite_input / invalid_parameters for a box that is not
+  /// MovingBox::valid() (NaN/inf members, or a non-positive half extent) or a NaN/inf time.
+  Status scan(const std::vector<Trunk<Scalar>>& trunks, std::optional<Scalar> ground_height,
+              const std::vector<MovingBox<Scalar>>& boxes, Scalar time, const Vec3& position,
+              Scalar yaw, std::vector<Vec3>& hits, std::vector<int>* labels) {
+    return scan_impl(trunks, ground_height, boxes.data(), boxes.size(), time, position, yaw, hits,
+                     labels);
+  }
+
+  const DepthCameraParams& params() const { return params_; }
+  /// Camera-frame unit ray directions (x forward, y left, z up), row-major from the top-left.
+  const std::vector<Vec3>& ray_directions() const { return directions_; }
+  /// Time between frames (s).
+  double period_s() const { return 1.0 / params_.rate_hz; }
+  /// validate(params) as constructed.
+  Status status() const { return status_; }
+
+ private:
+  Status scan_impl(const std::vector<Trunk<Scalar>>& trunks, std::optional<Scalar> ground_height,
+                   const MovingBox<Scalar>* boxes, std::size_t box_count, Scalar time,
+                   const Vec3& position, Scalar yaw, std::vector<Vec3>& hits,
+                   std::vector<int>* labels) {
     using std::isfinite;
     hits.clear();
+    if (labels) labels->clear();
     if (status_ != Status::success) return status_;
     if (!position.allFinite() || !isfinite(yaw) || (ground_height && !isfinite(*ground_height))) {
       return Status::non_finite_input;
+    }
+    box_centres_.clear();
+    if (box_count > 0) {
+      if (!isfinite(time)) return Status::non_finite_input;
+      for (std::size_t k = 0; k < box_count; ++k) {
+        const MovingBox<Scalar>& b = boxes[k];
+        if (!b.valid()) {
+          return b.position.allFinite() && b.velocity.allFinite() && b.half_extents.allFinite() &&
+                         isfinite(b.time)
+                     ? Status::invalid_parameters
+                     : Status::non_finite_input;
+        }
+        box_centres_.push_back(b.position_at(time));
+      }
     }
     const Scalar range = static_cast<Scalar>(params_.range);
     const Scalar cy = std::cos(yaw), sy = std::sin(yaw);
@@ -159,26 +207,30 @@ class DepthCamera {
       if (ground_height && d.z() < Scalar(0) && position.z() > *ground_height) {
         best = (*ground_height - position.z()) / d.z();
       }
+      int label = -1;
+      for (std::size_t k = 0; k < box_count; ++k) {
+        const Scalar s = ray_box_distance(box_centres_[k], boxes[k].half_extents, position, d);
+        if (s < best) {
+          best = s;
+          label = static_cast<int>(k);
+        }
+      }
       // A trunk can only be entered after the ray has covered `gap` horizontally.
       const Scalar horizontal = std::sqrt(d.x() * d.x() + d.y() * d.y());
       for (const Candidate& c : candidates_) {
         if (c.gap > std::min(best, range) * horizontal) break;
-        best = std::min(best, ray_trunk_distance(trunks[c.index], position, d));
+        const Scalar s = ray_trunk_distance(trunks[c.index], position, d);
+        if (s < best) label = -1;
+        best = std::min(best, s);
       }
-      if (best <= range) hits.push_back(position + best * d);
+      if (best <= range) {
+        hits.push_back(position + best * d);
+        if (labels) labels->push_back(label);
+      }
     }
     return Status::success;
   }
 
-  const DepthCameraParams& params() const { return params_; }
-  /// Camera-frame unit ray directions (x forward, y left, z up), row-major from the top-left.
-  const std::vector<Vec3>& ray_directions() const { return directions_; }
-  /// Time between frames (s).
-  double period_s() const { return 1.0 / params_.rate_hz; }
-  /// validate(params) as constructed.
-  Status status() const { return status_; }
-
- private:
   struct Candidate {
     Scalar gap;  ///< horizontal distance from the camera to the trunk surface (m), >= 0
     std::size_t index;
@@ -187,6 +239,7 @@ class DepthCamera {
   Status status_;
   std::vector<Vec3> directions_;
   std::vector<Candidate> candidates_;
+  std::vector<Vec3> box_centres_;  ///< m, the boxes' centres at the frame's time
   Scalar cull_half_angle_ = Scalar(0);
 };
 

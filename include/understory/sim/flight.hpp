@@ -12,9 +12,17 @@
 //   3. the tracker steps towards the reference; the true state is recorded.
 // The flight ends at the goal (within tolerance and nearly at rest), on a crash (true
 // clearance below the drone radius) or at the time limit.
+//
+// Moving obstacles (issue 9, the overload with a MovingBox list): the camera also sees the
+// boxes at the frame's time and the crash check uses their true position at the true time.
+// FlightParams::moving_obstacle_mode says what the planner gets:
+//   baseline   every hit goes into the VoxelEsdf, as in the paper's static-map planner (the map
+//              never clears a voxel, so a moving box leaves a trail of occupied voxels);
+// Without moving boxes the flight is the same, bit for bit, as the overload without them.
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <optional>
 #include <vector>
@@ -25,9 +33,15 @@
 #include "understory/planner/planner.hpp"
 #include "understory/sim/depth_sensor.hpp"
 #include "understory/sim/metrics.hpp"
+#include "understory/sim/moving_box.hpp"
 #include "understory/sim/tracker.hpp"
 
 namespace understory {
+
+/// What the flight loop does with camera hits on moving obstacles (file comment).
+enum class MovingObstacleMode {
+  baseline,  ///< all hits into the static map (the paper's planner)
+};
 
 struct FlightParams {
   PlannerParams planner;
@@ -48,6 +62,8 @@ struct FlightParams {
   double map_recenter_distance = 1.0;
   bool planning_enabled = true;       ///< false: fly the straight line start->goal (checker test)
   bool fixed_step_extension = false;  ///< ablation: no eta in the goal extension
+  /// Moving obstacles only: how their hits reach the planner (file comment).
+  MovingObstacleMode moving_obstacle_mode = MovingObstacleMode::baseline;
 };
 
 struct FlightResult {
@@ -60,15 +76,37 @@ struct FlightResult {
   /// replan that follows in the same step replaces it).
   int committed_conflicts = 0;
   bool crashed = false;  ///< true clearance fell below the drone radius
+  // Moving obstacles (zero / +inf without them). metrics.collision_free and metrics.success
+  // also require min_moving_clearance_m >= the drone radius; metrics.min_clearance_m stays the
+  // clearance to trunks and ground.
+  double min_moving_clearance_m = std::numeric_limits<double>::infinity();  ///< m, polyline
+  double min_moving_clearance_time_s = 0.0;  ///< s, start of the closest segment
+  bool crashed_into_moving = false;          ///< the crash was a moving box
+  int moving_hits = 0;                       ///< camera hits on moving boxes, all frames
+  int frames_seeing_moving = 0;              ///< frames with at least one such hit
+  /// Time of the first such frame (s); NaN if the camera never saw a moving box.
+  double first_moving_seen_s = std::numeric_limits<double>::quiet_NaN();
 };
 
+/// The flight among trunks and moving boxes (true world). Bad boxes (MovingBox::valid() false)
+/// are non_finite_input for NaN/inf members, else invalid_parameters.
 inline FlightResult fly(const std::vector<Trunk<double>>& trunks,
-                        std::optional<double> ground_height, const Eigen::Vector3d& start,
+                        std::optional<double> ground_height,
+                        const std::vector<MovingBox<double>>& moving, const Eigen::Vector3d& start,
                         const Eigen::Vector3d& goal, const FlightParams& params) {
   FlightResult out;
   if (!start.allFinite() || !goal.allFinite()) {
     out.status = Status::non_finite_input;
     return out;
+  }
+  for (const auto& box : moving) {
+    if (!box.valid()) {
+      out.status = box.position.allFinite() && box.velocity.allFinite() &&
+                           box.half_extents.allFinite() && std::isfinite(box.time)
+                       ? Status::invalid_parameters
+                       : Status::non_finite_input;
+      return out;
+    }
   }
   if (!(params.sim_step_s > 0) || !(params.replan_rate_hz > 0) || !(params.time_limit_s > 0)) {
     out.status = Status::invalid_parameters;
@@ -155,6 +193,7 @@ inline FlightResult fly(const std::vector<Trunk<double>>& trunks,
   double next_scan = 0.0, next_replan = 0.0;
   bool map_changed = false;
   std::vector<Eigen::Vector3d> hits;
+  std::vector<int> labels;
   out.samples.push_back(FlightSample{0.0, true_state});
   const int steps = static_cast<int>(std::ceil(params.time_limit_s / params.sim_step_s));
   for (int step = 0; step < steps; ++step) {
@@ -173,7 +212,13 @@ inline FlightResult fly(const std::vector<Trunk<double>>& trunks,
         map.recenter(origin);
         map_changed = true;
       }
-      camera.scan(trunks, ground_height, true_state.position, yaw, hits);
+      camera.scan(trunks, ground_height, moving, t, true_state.position, yaw, hits,
+                  moving.empty() ? nullptr : &labels);
+      if (!moving.empty()) {
+        const auto seen = std::count_if(labels.begin(), labels.end(), [](int l) { return l >= 0; });
+        out.moving_hits += static_cast<int>(seen);
+        if (seen > 0 && out.frames_seeing_moving++ == 0) out.first_moving_seen_s = t;
+      }
       Eigen::Vector3i voxel;
       for (const auto& h : hits) {
         if (map.voxel_of(h, voxel) && !map.occupied(voxel)) {
@@ -214,6 +259,13 @@ inline FlightResult fly(const std::vector<Trunk<double>>& trunks,
       out.crashed = true;
       break;
     }
+    const double now = t + params.sim_step_s;
+    if (std::any_of(moving.begin(), moving.end(), [&](const MovingBox<double>& box) {
+          return moving_box_distance(box, true_state.position, now) < params.metrics.drone_radius_m;
+        })) {
+      out.crashed = out.crashed_into_moving = true;
+      break;
+    }
     if ((true_state.position - goal).norm() <= params.metrics.goal_tolerance_m &&
         true_state.velocity.norm() < params.arrival_speed)
       break;
@@ -223,7 +275,22 @@ inline FlightResult fly(const std::vector<Trunk<double>>& trunks,
   metrics_params.l_reduce_m = params.planner.speed_distance;
   out.metrics = compute_metrics(out.samples, trunks, ground_height, goal, out.replan_times_ms,
                                 metrics_params);
+  if (!moving.empty() && out.metrics.status == Status::success) {
+    out.min_moving_clearance_m =
+        min_moving_box_clearance(out.samples, moving, &out.min_moving_clearance_time_s);
+    if (!(out.min_moving_clearance_m >= metrics_params.drone_radius_m)) {
+      out.metrics.collision_free = false;
+      out.metrics.success = false;
+    }
+  }
   return out;
+}
+
+/// The flight among trunks only.
+inline FlightResult fly(const std::vector<Trunk<double>>& trunks,
+                        std::optional<double> ground_height, const Eigen::Vector3d& start,
+                        const Eigen::Vector3d& goal, const FlightParams& params) {
+  return fly(trunks, ground_height, {}, start, goal, params);
 }
 
 }  // namespace understory
