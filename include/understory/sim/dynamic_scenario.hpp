@@ -3,14 +3,20 @@
 // crossing the straight line perpendicular to it (along y), timed to hit a drone that flies
 // the straight line at its cruise speed.
 //
-// Timing: the ideal straight-line flight accelerates at a_max to the cruise speed S and then
-// cruises, so it reaches x (>= S^2 / (2 a_max)) at t_arrive(x) = S / (2 a_max) + x / S. The
-// cube's centre crosses y = 0 at t_cross = t_arrive(x_c) + offset. With h the cube's half
-// extent, the drone's centre (x = S tau around x_c) and the cube's (y = v (tau - offset)) are
-// both within h of the crossing point for some tau iff |offset| <= h / S + h / v, so drawing
-// offset in [-1, 1] (h / S + h / v) puts every seed on a collision course with the ideal
-// flight: its centre passes through the cube. What a seed draws, in this order: the crossing
-// x_c, the offset fraction, the side the cube comes from.
+// Timing: t_arrive(x_c) is the time at which the drone, flying without the cube, reaches the
+// crossing point. Given a reference flight (the same flight without the cube: in the open
+// world that is the straight line at cruise speed, fly_without_cube below), it is read off
+// that flight (linear interpolation between its samples); without one, the ideal profile
+// (accelerate at a_max to S, then cruise) gives t_arrive(x) = S / (2 a_max) + x / S for
+// x >= S^2 / (2 a_max). Our planner starts later than the ideal profile (the reference
+// reaches x = 10 m 0.4, 1.1 and 2.7 s later at S = 1, 2, 3 m/s), so the bench uses the
+// reference. The cube's centre crosses y = 0 at t_cross = t_arrive(x_c) + offset. With h the
+// cube's half extent and the drone at cruise speed S near x_c, the drone's centre
+// (x = S tau) and the cube's (y = v (tau - offset)) are both within h of the crossing point for
+// some tau iff |offset| <= h / S + h / v, so drawing offset in [-1, 1] (h / S + h / v) puts
+// every seed on a collision course with the reference: its centre passes through the cube.
+// What a seed draws, in this order: the crossing x_c, the offset fraction, the side the cube
+// comes from.
 //
 // On a collision course the cube's bearing from the drone is constant, atan(v / S) off the
 // flight direction: for v / S > tan(h_fov / 2) (0.95 for the D435's 87 deg) the cube stays
@@ -19,13 +25,16 @@
 
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <random>
 #include <vector>
 
 #include "understory/core/status.hpp"
 #include "understory/field/trunk.hpp"
+#include "understory/sim/flight.hpp"
 #include "understory/sim/forest.hpp"
+#include "understory/sim/metrics.hpp"
 #include "understory/sim/moving_box.hpp"
 
 namespace understory {
@@ -57,9 +66,10 @@ struct CrossingScenario {
   std::vector<Trunk<double>> trunks;
   std::optional<double> ground_height;
   MovingBox<double> cube;
-  double crossing_x_m = 0.0;    ///< where the cube crosses the line (m)
-  double arrival_time_s = 0.0;  ///< t_arrive(crossing_x_m) of the ideal flight (s)
-  double offset_s = 0.0;        ///< t_cross - t_arrive (s)
+  double crossing_x_m = 0.0;        ///< where the cube crosses the line (m)
+  double arrival_time_s = 0.0;      ///< t_arrive(crossing_x_m) of the ideal flight (s)
+  double offset_s = 0.0;            ///< t_cross - t_arrive (s)
+  bool timed_by_reference = false;  ///< t_arrive from the reference flight (else ideal)
 };
 
 /// invalid_parameters or non_finite_input when the scenario cannot be built as asked.
@@ -85,8 +95,25 @@ inline double ideal_arrival_time(double x_m, double cruise_speed, double a_max) 
   return cruise_speed / (2.0 * a_max) + x_m / cruise_speed;
 }
 
+/// First time (s) at which the samples reach x >= x_m, interpolated linearly in x between the
+/// two samples around it; NaN if they never do.
+inline double time_reaching_x(const std::vector<FlightSample>& samples, double x_m) {
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const double x1 = samples[i].state.position.x();
+    if (x1 < x_m) continue;
+    if (i == 0) return samples[0].time_s;
+    const double x0 = samples[i - 1].state.position.x();
+    const double t0 = samples[i - 1].time_s, t1 = samples[i].time_s;
+    return x1 > x0 ? t0 + (t1 - t0) * (x_m - x0) / (x1 - x0) : t1;
+  }
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
 /// The scenario of one seed (deterministic: std::mt19937_64 and forest.hpp's uniform_real).
-inline CrossingScenario make_crossing_scenario(const CrossingScenarioParams& p) {
+/// `reference`: the samples of the flight without the cube (file comment); when null, or
+/// when it never reaches the crossing point, the ideal profile times the crossing.
+inline CrossingScenario make_crossing_scenario(
+    const CrossingScenarioParams& p, const std::vector<FlightSample>* reference = nullptr) {
   CrossingScenario s;
   s.status = validate(p);
   if (s.status != Status::success) return s;
@@ -102,6 +129,13 @@ inline CrossingScenario make_crossing_scenario(const CrossingScenarioParams& p) 
   const double h = 0.5 * p.cube_size_m;
   s.offset_s = fraction * (h / p.cruise_speed + h / p.obstacle_speed);
   s.arrival_time_s = ideal_arrival_time(s.crossing_x_m, p.cruise_speed, p.a_max);
+  if (reference) {
+    const double t = time_reaching_x(*reference, s.crossing_x_m);
+    if (std::isfinite(t)) {
+      s.arrival_time_s = t;
+      s.timed_by_reference = true;
+    }
+  }
   const double t_cross = s.arrival_time_s + s.offset_s;
   s.cube.half_extents = Eigen::Vector3d::Constant(h);
   s.cube.velocity = Eigen::Vector3d(0.0, side * p.obstacle_speed, 0.0);
@@ -117,6 +151,18 @@ inline CrossingScenario make_crossing_scenario(const CrossingScenarioParams& p) 
     s.trunks = generate_forest(forest, s.start, s.goal);
   }
   return s;
+}
+
+/// The reference flight of a scenario: its start, goal and static world flown without the cube
+/// (the static world does not depend on the timing, so any seed's scenario gives it).
+inline FlightResult fly_without_cube(const CrossingScenarioParams& p, const FlightParams& flight) {
+  const CrossingScenario s = make_crossing_scenario(p);
+  if (s.status != Status::success) {
+    FlightResult r;
+    r.status = s.status;
+    return r;
+  }
+  return fly(s.trunks, s.ground_height, s.start, s.goal, flight);
 }
 
 }  // namespace understory
