@@ -3,6 +3,7 @@
 
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -403,5 +404,44 @@ TEST_CASE("a failed line search clears the memory and retries once from steepest
         CHECK(r.f == f_at_3);
       }
     }
+  }
+}
+
+TEST_CASE("a trial that rounds to the start of its line search costs no evaluation",
+          "[optim][lbfgs]") {
+  // Meyer (condition ~1e20) ends in line searches whose steps shrink below the rounding of
+  // x; before line_search.hpp's evaluate_trial those trials were evaluated (764 evaluations
+  // with More-Thuente, same iterates, now 657). Every evaluation after the first must be at
+  // a point different from the start of the running line search, i.e. the last accepted x.
+  const auto problems = understory::mgh::problems<double>();
+  const auto meyer = std::find_if(problems.begin(), problems.end(),
+                                  [](const auto& p) { return p.name == "meyer"; });
+  REQUIRE(meyer != problems.end());
+  for (LineSearch ls : kLineSearches) {
+    INFO(understory::to_string(ls));
+    LbfgsParameters<double> p;
+    p.memory = 8;
+    p.gradient_tolerance = 1e-8;
+    p.relative_tolerance = 1e-8;
+    p.past = 0;
+    p.max_iterations = 20000;
+    p.line_search = ls;
+    Lbfgs<double> solver(p);
+    VectorX<double> x = Eigen::Map<const VectorX<double>>(meyer->x0.data(), meyer->n);
+    VectorX<double> start = x;  // start of the running line search
+    int evaluations = 0, at_start = 0;
+    const auto r = solver.minimize(
+        [&](const VectorX<double>& y, VectorX<double>& g) {
+          if (evaluations++ > 0 && y == start) ++at_start;
+          return meyer->evaluate(meyer->n, y.data(), g.data());
+        },
+        x,
+        [&](int, const VectorX<double>& y, double, const VectorX<double>&) {
+          start = y;
+          return true;
+        });
+    CHECK(at_start == 0);
+    CHECK(r.evaluations == evaluations);
+    CHECK(understory::mgh::reaches_minimum(r.f, meyer->minima, 1e-5, 1e-10));
   }
 }

@@ -9,7 +9,8 @@
 //   between s and y is safely below 90 degrees, which keeps H positive definite and
 //   bounded independently of how small the gradient is;
 // * the first step and every restart try x - g / |g| (a unit-length steepest-descent step),
-//   since no curvature is known yet to scale it;
+//   since no curvature is known yet to scale it (alternatives measured and rejected:
+//   docs/optimizer.md, "What was tried");
 // * a failed line search clears the memory and retries once from steepest descent;
 // * no exceptions, no heap allocation after the buffers are sized for a dimension.
 
@@ -73,7 +74,8 @@ struct LbfgsParameters {
   int past = 3;
   Scalar delta = Scalar(1e-10);
   int max_iterations = 1000;        ///< accepted steps; 0 means no limit
-  int max_line_search_trials = 40;  ///< evaluations per line search, >= 1
+  int max_line_search_trials = 40;  ///< trial points per line search (evaluations, minus trials
+                                    ///< that round to the start), >= 1
   Scalar armijo = Scalar(1e-4);     ///< c1, sufficient decrease, in (0, 1/2]
   Scalar wolfe = Scalar(0.9);       ///< c2, curvature, in (armijo, 1)
   Scalar min_step = Scalar(1e-20);  ///< line-search step bounds, 0 < min_step < max_step
@@ -180,7 +182,7 @@ class Lbfgs {
     best_grad_ = grad_;
 
     direction_ = -grad_;
-    Scalar step = Scalar(1) / gnorm;
+    Scalar step = steepest_step();
     bool steepest = true;
 
     for (;;) {
@@ -192,7 +194,7 @@ class Lbfgs {
         }
         stored = 0;
         direction_ = -grad_;
-        step = Scalar(1) / gnorm;
+        step = steepest_step();
         steepest = true;
         continue;
       }
@@ -213,7 +215,7 @@ class Lbfgs {
           ++result.restarts;
           stored = 0;
           direction_ = -grad_;
-          step = Scalar(1) / gnorm;
+          step = steepest_step();
           steepest = true;
           continue;
         }
@@ -280,7 +282,7 @@ class Lbfgs {
 
       if (stored == 0) {
         direction_ = -grad_;
-        step = Scalar(1) / gnorm;
+        step = steepest_step();
         steepest = true;
         continue;
       }
@@ -301,6 +303,10 @@ class Lbfgs {
   }
 
  private:
+  // First trial step along -grad_ when no curvature is known: a unit-length move, 1 / |g|_2.
+  // grad_ is nonzero here (the gradient test has failed).
+  Scalar steepest_step() const { return Scalar(1) / grad_.norm(); }
+
   bool gradient_converged(Scalar gnorm, const VectorX& x) const {
     return gnorm <= std::max(params_.gradient_tolerance, params_.relative_tolerance * x.norm());
   }

@@ -57,7 +57,9 @@ struct LineSearchSettings {
   Scalar max_step = Scalar(1e20);
   /// Relative width below which the bracketing interval counts as collapsed.
   Scalar step_tolerance = std::numeric_limits<Scalar>::epsilon();
-  int max_trials = 40;  ///< objective evaluations allowed in one search
+  /// Trial points allowed in one search; each costs one objective evaluation unless it
+  /// rounds to the start (evaluate_trial).
+  int max_trials = 40;
   /// Values within value_noise |phi(0)| of phi(0) are indistinguishable from it by rounding;
   /// there the sufficient-decrease test is replaced by phi(t) <= phi(0) + value_noise
   /// |phi(0)| (the "approximate Wolfe" idea of Hager & Zhang, SIAM J. Optim. 16(1), 2005,
@@ -84,6 +86,25 @@ struct LineSearchBuffers {
 };
 
 namespace line_search_detail {
+
+/// Evaluates a trial x, except when x equals x0 in every component (the step is below the
+/// rounding of x0): then f and grad are f(x0) and grad f(x0), already known, and no
+/// evaluation is spent. The search logic sees the same values either way, so its path is
+/// unchanged; only the count drops (Meyer, More-Thuente: 764 -> 657 evaluations, same iterates).
+/// Returns the number of evaluations spent (0 or 1).
+template <typename Scalar, typename Objective>
+int evaluate_trial(Objective& objective, const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>& x0,
+                   Scalar f0, const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>& g0,
+                   const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>& x,
+                   Eigen::Matrix<Scalar, Eigen::Dynamic, 1>& grad, Scalar& fx) {
+  if ((x.array() == x0.array()).all()) {
+    fx = f0;
+    grad = g0;
+    return 0;
+  }
+  fx = objective(x, grad);
+  return 1;
+}
 
 template <typename Scalar>
 bool finite_point(Scalar f, const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>& grad) {
@@ -271,10 +292,11 @@ LineSearchResult<Scalar> more_thuente_search(
   Scalar cap = settings.max_step;
   Scalar stp = step;
 
-  while (result.evaluations < settings.max_trials) {
+  for (int trial = 0; trial < settings.max_trials; ++trial) {
     x = x0 + stp * d;
-    fx = objective(static_cast<const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>&>(x), grad);
-    ++result.evaluations;
+    result.evaluations += line_search_detail::evaluate_trial(
+        objective, x0, f0, g0, static_cast<const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>&>(x),
+        grad, fx);
     if (!line_search_detail::finite_point(fx, grad)) {
       // Shrink half-way back to the best point; the interval state is left untouched since
       // the trial carries no usable information beyond "too far".
@@ -356,10 +378,11 @@ LineSearchResult<Scalar> lewis_overton_search(
   Scalar lower = 0;
   Scalar upper = std::numeric_limits<Scalar>::infinity();
   Scalar t = step;
-  while (result.evaluations < settings.max_trials) {
+  for (int trial = 0; trial < settings.max_trials; ++trial) {
     x = x0 + t * d;
-    fx = objective(static_cast<const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>&>(x), grad);
-    ++result.evaluations;
+    result.evaluations += line_search_detail::evaluate_trial(
+        objective, x0, f0, g0, static_cast<const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>&>(x),
+        grad, fx);
     if (!line_search_detail::finite_point(fx, grad)) {
       upper = t;  // a non-finite value means "too far", like a failed Armijo test
     } else if (fx > f0 + settings.armijo * t * dg0) {
