@@ -7,7 +7,8 @@
 // Gradient: dw/dd = F'(d) / d_f^2 - 2 F d_f'(d) / d_f^3,
 //   dJ/dp_i = dw/dd |a_i|^2 grad d(p_i),  dJ/da_i = 2 w a_i,
 // then dp_i/dq_{i-1,i,i+1} = (1, 4, 1) / 6 and da_i/dq_{i-1,i,i+1} = (1, -2, 1) / dt^2.
-// Touches q_2..q_{n-1} through knots 3..n-2; one gradient query per knot.
+// Touches q_2..q_{n-1} through knots 3..n-2; one gradient query per knot, at the knot's
+// time params.start_time + (i - 1) dt for a time-aware field.
 
 #include <limits>
 
@@ -43,7 +44,7 @@ class AccelerationCost {
   Scalar evaluate(const Field& field, const ControlPoints<Scalar, 3>& q, Scalar dt,
                   const CostParams<Scalar>& params, ControlPoints<Scalar, 3>& gradient,
                   Scalar gradient_scale = Scalar(1)) const {
-    UNDERSTORY_REQUIRE_DISTANCE_FIELD(Field, Scalar);
+    UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, Scalar);
     const Eigen::Index n = q.cols();
     if (gradient.cols() != n) return std::numeric_limits<Scalar>::quiet_NaN();
     const detail::FreeRange free = detail::free_range(n, params);
@@ -51,7 +52,8 @@ class AccelerationCost {
     Vector3<Scalar> g;
     for (Eigen::Index i = 3; i + 1 < n; ++i) {
       const Vector3<Scalar> p = (q.col(i - 1) + Scalar(4) * q.col(i) + q.col(i + 1)) / Scalar(6);
-      const Scalar d = field_distance<Scalar>(field, p, &g);
+      const Scalar d =
+          field_distance_at<Scalar>(field, p, detail::knot_field_time(params, i, dt), &g);
       cost += add_knot(q, i, dt, params, d, g, free, gradient, gradient_scale);
     }
     return cost;

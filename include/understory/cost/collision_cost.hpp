@@ -4,6 +4,9 @@
 //   dJ_c/dq_i = 2 (d(q_i) - d_thr1) grad d(q_i)   when d(q_i) <= d_thr1.
 // Touches control points q_3..q_{n-2}: q0..q2 are fixed by the start state, and q_{n-1}
 // is left out as in the paper (its range ends at N-1 = n-2). One field query per point.
+// With a time-aware field, q_i is queried at the time of knot i, params.start_time + (i-1) dt
+// (docs/moving_obstacles.md); the time is a constant of the optimisation, so the gradient
+// stays spatial. The overload without dt is for static fields only.
 
 #include <limits>
 
@@ -22,6 +25,18 @@ class CollisionCost {
   Scalar evaluate(const Field& field, const ControlPoints<Scalar, 3>& q,
                   const CostParams<Scalar>& params, ControlPoints<Scalar, 3>& gradient,
                   Scalar gradient_scale = Scalar(1)) const {
+    static_assert(!is_time_aware_field_v<Field, Scalar>,
+                  "understory: CollisionCost needs the knot spacing dt for a time-aware field: "
+                  "call evaluate(field, q, dt, params, gradient, scale)");
+    return evaluate(field, q, Scalar(0), params, gradient, gradient_scale);
+  }
+
+  /// As above; dt (s) places q_i at time params.start_time + (i - 1) dt for a time-aware field.
+  template <typename Field>
+  Scalar evaluate(const Field& field, const ControlPoints<Scalar, 3>& q, Scalar dt,
+                  const CostParams<Scalar>& params, ControlPoints<Scalar, 3>& gradient,
+                  Scalar gradient_scale = Scalar(1)) const {
+    UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, Scalar);
     const Eigen::Index n = q.cols();
     if (gradient.cols() != n) return std::numeric_limits<Scalar>::quiet_NaN();
     const detail::FreeRange free = detail::free_range(n, params);
@@ -29,7 +44,8 @@ class CollisionCost {
     Vector3<Scalar> grad_d;
     for (Eigen::Index i = 3; i + 1 < n; ++i) {
       const Vector3<Scalar> p = q.col(i);
-      const Scalar d = field_distance<Scalar>(field, p, &grad_d);
+      const Scalar d =
+          field_distance_at<Scalar>(field, p, detail::knot_field_time(params, i, dt), &grad_d);
       Scalar d_penalty;
       cost += detail::threshold_penalty(d, params.collision_distance, &d_penalty);
       if (d_penalty != Scalar(0) && free.contains(i))

@@ -38,6 +38,10 @@ struct CostParams {
   /// 1/f^2 = 100 1/m^2. 0.1 m is the map resolution: below it the ESDF says nothing
   /// reliable, and inside obstacles Jc dominates.
   Scalar distance_floor = Scalar(0.1);
+  /// s, the field's time of spline time 0, i.e. of knot 1 (docs/moving_obstacles.md): knot i
+  /// (and control point q_i in J_c) is evaluated at start_time + (i - 1) dt. Only time-aware
+  /// fields read it; a static field ignores it at no cost.
+  Scalar start_time = Scalar(0);
   Eigen::Index fixed_start = 3;  ///< q0..q2 fixed by the start state: no gradient
   Eigen::Index fixed_end = 0;    ///< 3 when the trajectory stops at the final goal
 };
@@ -61,7 +65,8 @@ Status validate_cost_params(const CostParams<Scalar>& p) {
   const CostWeights<Scalar>& w = p.weights;
   const Scalar values[] = {
       w.smoothness,     w.collision, w.feasibility, w.speed, w.acceleration, p.collision_distance,
-      p.speed_distance, p.v_max,     p.a_max,       p.v_thr, p.alpha,        p.distance_floor};
+      p.speed_distance, p.v_max,     p.a_max,       p.v_thr, p.alpha,        p.distance_floor,
+      p.start_time};
   for (const Scalar v : values) {
     if (!std::isfinite(v)) return Status::non_finite_input;
   }
@@ -75,6 +80,13 @@ Status validate_cost_params(const CostParams<Scalar>& p) {
 }
 
 namespace detail {
+
+/// s, the field time of knot i (1 <= i <= n-2) of a spline with knot spacing dt whose time 0
+/// is params.start_time: start_time + (i - 1) dt, as UniformBSpline::knot_time.
+template <typename Scalar>
+Scalar knot_field_time(const CostParams<Scalar>& params, Eigen::Index i, Scalar dt) {
+  return params.start_time + Scalar(i - 1) * dt;
+}
 
 /// Free columns are [begin, end): the only ones a cost term writes gradient into.
 struct FreeRange {

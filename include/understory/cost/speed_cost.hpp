@@ -10,7 +10,8 @@
 // then dp_i/dq_{i-1,i,i+1} = (1, 4, 1) / 6 and dv_i/dq_{i-1,i+1} = -+1 / (2 dt).
 // Touches q_2..q_{n-1} through knots 3..n-2. H comes from field_distance_hessian: the
 // field's Hessian overload when it has one (one query per knot for d, g and H), else
-// central differences of its gradient, only at active knots (d_i <= d_thr0).
+// central differences of its gradient, only at active knots (d_i <= d_thr0). A time-aware
+// field is queried at the knot's time params.start_time + (i - 1) dt (spatial derivatives).
 
 #include <cmath>
 #include <limits>
@@ -38,6 +39,25 @@ Scalar distance_with_hessian(const Field& field, const Vector3<Scalar>& p, Scala
     return d;
   }
 }
+
+/// distance_with_hessian at time t (s): the same rule through field_distance_hessian_at for
+/// a time-aware field; exactly distance_with_hessian for a static one.
+template <typename Scalar, typename Field>
+Scalar distance_with_hessian_at(const Field& field, const Vector3<Scalar>& p, Scalar t,
+                                Scalar activation, Vector3<Scalar>& gradient,
+                                Matrix3<Scalar>& hessian) {
+  if constexpr (!is_time_aware_field_v<Field, Scalar>) {
+    (void)t;
+    return distance_with_hessian(field, p, activation, gradient, hessian);
+  } else if constexpr (has_time_hessian_v<Field, Scalar>) {
+    (void)activation;
+    return field_distance_hessian_at<Scalar>(field, p, t, &gradient, &hessian);
+  } else {
+    const Scalar d = field_distance_at<Scalar>(field, p, t, &gradient);
+    if (!(d > activation)) field_distance_hessian_at<Scalar>(field, p, t, &gradient, &hessian);
+    return d;
+  }
+}
 }  // namespace detail
 
 template <typename Scalar = double>
@@ -52,7 +72,7 @@ class SpeedCost {
   Scalar evaluate(const Field& field, const ControlPoints<Scalar, 3>& q, Scalar dt,
                   const CostParams<Scalar>& params, ControlPoints<Scalar, 3>& gradient,
                   Scalar gradient_scale = Scalar(1)) const {
-    UNDERSTORY_REQUIRE_DISTANCE_FIELD(Field, Scalar);
+    UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, Scalar);
     const Eigen::Index n = q.cols();
     if (gradient.cols() != n) return std::numeric_limits<Scalar>::quiet_NaN();
     const detail::FreeRange free = detail::free_range(n, params);
@@ -61,7 +81,8 @@ class SpeedCost {
     Matrix3<Scalar> h;
     for (Eigen::Index i = 3; i + 1 < n; ++i) {
       const Vector3<Scalar> p = (q.col(i - 1) + Scalar(4) * q.col(i) + q.col(i + 1)) / Scalar(6);
-      const Scalar d = detail::distance_with_hessian(field, p, params.speed_distance, g, h);
+      const Scalar d = detail::distance_with_hessian_at(
+          field, p, detail::knot_field_time(params, i, dt), params.speed_distance, g, h);
       cost += add_knot(q, i, dt, params, d, g, h, free, gradient, gradient_scale);
     }
     return cost;
