@@ -148,6 +148,51 @@ TEST_CASE("CylinderForest with 100,000 trunks matches brute force", "[field][for
   }
 }
 
+TEST_CASE("CylinderForest is exact in clumped forests (search past the first cell)",
+          "[field][forest]") {
+  // Dense clumps separated by clearings: many queries find no trunk within the cells' list
+  // margin and fall back to the ring search, with and without ground, inside and outside the
+  // grid rectangle, at grid sizes from one cell to many.
+  std::mt19937_64 rng(15);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (const int clumps : {1, 3, 12}) {
+    std::vector<Trunk<double>> trunks;
+    for (int c = 0; c < clumps; ++c) {
+      const Eigen::Vector2d centre(200.0 * u(rng), 80.0 * u(rng));
+      const int n = 5 + static_cast<int>(60 * u(rng));
+      for (int k = 0; k < n; ++k) {
+        Trunk<double> t;
+        t.center = centre + Eigen::Vector2d(6.0 * u(rng) - 3.0, 6.0 * u(rng) - 3.0);
+        t.radius = 0.05 + 0.5 * u(rng);
+        t.base = -1.0 + u(rng);
+        t.top = t.base + 1.0 + 20.0 * u(rng);
+        trunks.push_back(t);
+      }
+    }
+    for (const bool ground : {false, true}) {
+      Forest::Params params;
+      if (ground) params.ground_height = 0.2;
+      params.max_distance = std::numeric_limits<double>::infinity();
+      const Forest forest(trunks, params);
+      for (int i = 0; i < 3000; ++i) {
+        const Eigen::Vector3d p(-30.0 + 260.0 * u(rng), -30.0 + 140.0 * u(rng),
+                                -2.0 + 12.0 * u(rng));
+        REQUIRE(forest(p, nullptr) ==
+                Approx(brute_force(trunks, params, p).distance).margin(1e-12));
+      }
+      // Near trunks: just outside, inside and on the surface.
+      for (const Trunk<double>& t : trunks) {
+        const double ang = 6.283185307179586 * u(rng);
+        const double rr = t.radius * (0.5 + u(rng));
+        const Eigen::Vector3d p(t.center.x() + rr * std::cos(ang),
+                                t.center.y() + rr * std::sin(ang), t.base + 3.0 * u(rng) - 1.0);
+        REQUIRE(forest(p, nullptr) ==
+                Approx(brute_force(trunks, params, p).distance).margin(1e-12));
+      }
+    }
+  }
+}
+
 TEST_CASE("CylinderForest gradient and Hessian match central differences", "[field][forest]") {
   std::mt19937_64 rng(13);
   const double extent = 60.0;
@@ -242,16 +287,42 @@ TEST_CASE("CylinderForest distance cap and far queries", "[field][forest]") {
   CHECK(exact(Eigen::Vector3d(1e6, 0, 0), &g) == Approx(1e6 - 0.2));
   CHECK(exact(Eigen::Vector3d(-1e30, 1e30, 0), &g) > 1e29);  // no int overflow in the grid
 
-  // NaN reads as the cap (documented; the robustness suite pins it), inf as far away.
-  const double nan = std::numeric_limits<double>::quiet_NaN();
-  CHECK(capped(Eigen::Vector3d(nan, 0, 0), &g, &H) == 20.0);
+  // inf reads as far away (the cap, zero derivatives).
+  CHECK(capped(Eigen::Vector3d(std::numeric_limits<double>::infinity(), 0, 0), &g, &H) == 20.0);
   CHECK(g.norm() == 0.0);
-  CHECK(capped(Eigen::Vector3d(0, 0, nan), &g) == 20.0);
-  CHECK(capped(Eigen::Vector3d(std::numeric_limits<double>::infinity(), 0, 0), &g) == 20.0);
+  CHECK(H.norm() == 0.0);
 
   const Forest empty({}, Forest::Params{});
   CHECK(empty(Eigen::Vector3d(0, 0, 0), &g) == 100.0);
   CHECK(g.norm() == 0.0);
+}
+
+TEST_CASE("CylinderForest answers a NaN query with NaN", "[field][forest]") {
+  // So a caller can name the bad query (the planner: Status::field_non_finite) instead of
+  // reading clear space. Every coordinate, with and without ground, and an empty forest.
+  std::mt19937_64 rng(14);
+  const auto trunks = random_trunks(rng, 50, 20.0);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  Forest::Params with_ground;
+  with_ground.ground_height = 0.0;
+  for (const Forest& forest : {Forest(trunks), Forest(trunks, with_ground), Forest({})}) {
+    for (int axis = 0; axis < 3; ++axis) {
+      Eigen::Vector3d p(10.0, 10.0, 1.0);
+      p[axis] = nan;
+      Eigen::Vector3d g = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+      CHECK(std::isnan(forest(p, nullptr)));
+      CHECK(std::isnan(forest(p, &g)));
+      CHECK(g.array().isNaN().all());
+      g.setZero();
+      CHECK(std::isnan(forest(p, &g, &H)));
+      CHECK(g.array().isNaN().all());
+      CHECK(H.array().isNaN().all());
+      CHECK_FALSE(forest.nearest_trunk(p).has_value());
+    }
+    // A finite query next to it is unaffected.
+    CHECK(std::isfinite(forest(Eigen::Vector3d(10.0, 10.0, 1.0), nullptr)));
+  }
 }
 
 TEST_CASE("CylinderForest sparse, wide worlds keep the grid bounded", "[field][forest]") {

@@ -126,10 +126,12 @@ class CylinderForest {
  public:
   struct Params {
     /// Minimum hash-grid cell edge (m). The edge used (cell_size()) is the largest of this,
-    /// the mean spacing sqrt(area / N) of the trunks' bounding box, and whatever keeps the
-    /// grid within max(2^16, 16 N) cells: about one trunk per cell, so a query visits ~9
-    /// cells whatever the density.
-    Scalar cell_size = Scalar(2.0);
+    /// the mean spacing s = sqrt(area / N) of the trunks' bounding box, and whatever keeps
+    /// the grid within max(2^16, 16 N) cells: about one trunk per cell. Each cell lists the
+    /// trunks within 0.75 min(s, edge) of it, so most queries read one cell whatever the
+    /// density. The floor bounds memory in very dense stands (~7 listed copies per trunk
+    /// at the default).
+    Scalar cell_size = Scalar(1.0);
     /// z (m) of a ground plane (the half-space below it is solid); none = no ground.
     std::optional<Scalar> ground_height;
     /// Distance cap (m). The field returned is min(d, max_distance): exact wherever the true
@@ -171,9 +173,17 @@ class CylinderForest {
   /// found is used: the one-sided derivatives of that piece.
   Scalar operator()(const Vector3<Scalar>& p, Vector3<Scalar>* gradient,
                     Matrix3<Scalar>* hessian) const {
+    if (std::isnan(p.x()) || std::isnan(p.y()) || std::isnan(p.z())) {
+      // A NaN query is answered with NaN (value, gradient, Hessian) so the caller can name
+      // it (the planner reports Status::field_non_finite); O(1), no grid access.
+      constexpr Scalar nan = std::numeric_limits<Scalar>::quiet_NaN();
+      if (gradient) gradient->setConstant(nan);
+      if (hessian) hessian->setConstant(nan);
+      return nan;
+    }
     const Nearest n = nearest(p, true);
     if (n.cell_entry != kNone) {
-      return cylinder_signed_distance(cell_trunks_[n.cell_entry], p, gradient, hessian);
+      return cylinder_signed_distance(cell_trunks_[n.cell_entry].trunk, p, gradient, hessian);
     }
     if (gradient) {
       *gradient = Vector3<Scalar>::Zero();
@@ -184,8 +194,9 @@ class CylinderForest {
   }
 
   /// Index into trunks() of the nearest trunk (ignoring the ground), or none when no trunk
-  /// is within max_distance.
+  /// is within max_distance (none for a NaN query).
   std::optional<std::size_t> nearest_trunk(const Vector3<Scalar>& p) const {
+    if (std::isnan(p.x()) || std::isnan(p.y()) || std::isnan(p.z())) return std::nullopt;
     const Nearest n = nearest(p, false);
     if (n.cell_entry == kNone) return std::nullopt;
     return static_cast<std::size_t>(cell_trunk_index_[n.cell_entry]);
@@ -193,6 +204,12 @@ class CylinderForest {
 
  private:
   static constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
+  // Grid shape, in units of the mean trunk spacing s = sqrt(area / N) (bench_field, measured
+  // in docs/fields.md): cells of edge s, lists reaching 0.75 s beyond each cell. For
+  // uniformly scattered trunks the nearest is then within the margin for ~97% of queries,
+  // which end after p's own cell; a cell lists ~7 trunks per s^2 of forest.
+  static constexpr double kCellPerSpacing = 1.0;
+  static constexpr double kMarginPerSpacing = 0.75;
 
   struct Nearest {
     Scalar distance;
@@ -204,6 +221,7 @@ class CylinderForest {
     if (trunks_.empty()) {
       nx_ = ny_ = 0;
       cell_ = params_.cell_size;
+      margin_ = Scalar(0);
       return;
     }
     Scalar x_min = std::numeric_limits<Scalar>::max(), y_min = x_min;
@@ -220,7 +238,7 @@ class CylinderForest {
     // first ring or two instead of scanning many empty cells.
     const double per_trunk = std::sqrt(area / static_cast<double>(trunks_.size()));
     cell_ = std::max({params_.cell_size, static_cast<Scalar>(std::sqrt(area / max_cells)),
-                      static_cast<Scalar>(per_trunk)});
+                      static_cast<Scalar>(kCellPerSpacing * per_trunk)});
     // Grow further if a thin, long extent still overflows the budget.
     for (;;) {
       nx_ = static_cast<int>(std::floor((x_max - x_min) / cell_)) + 1;
@@ -230,18 +248,27 @@ class CylinderForest {
     }
     x0_ = x_min;
     y0_ = y_min;
+    x1_ = x0_ + cell_ * static_cast<Scalar>(nx_);
+    y1_ = y0_ + cell_ * static_cast<Scalar>(ny_);
     inv_cell_ = Scalar(1) / cell_;
+    // Lists are padded by the margin (Chebyshev) and queries trust a margin a hair smaller,
+    // so rounding in the cell arithmetic cannot lose a trunk.
+    const Scalar list_margin =
+        static_cast<Scalar>(kMarginPerSpacing * std::min(per_trunk, static_cast<double>(cell_)));
+    margin_ = list_margin * Scalar(0.999);
 
-    // Counting sort of (cell, trunk) pairs into CSR: each trunk is listed in every cell its
-    // disk's bounding square touches, so a trunk absent from a block of cells has its whole
-    // disk outside that block (the ring-search bound relies on it).
+    // Counting sort of (cell, trunk) pairs into CSR: each trunk is listed in every cell that
+    // its disk's bounding square, grown by list_margin on each side, touches. So a trunk
+    // absent from a block of cells has its whole disk more than margin_ (Chebyshev) outside
+    // that block; the search bounds in nearest() rely on it.
     const std::size_t cells = static_cast<std::size_t>(nx_) * static_cast<std::size_t>(ny_);
     cell_start_.assign(cells + 1, 0);
     auto span = [&](const Trunk<Scalar>& t, int& i0, int& i1, int& j0, int& j1) {
-      i0 = clamp_x(t.center.x() - t.radius);
-      i1 = clamp_x(t.center.x() + t.radius);
-      j0 = clamp_y(t.center.y() - t.radius);
-      j1 = clamp_y(t.center.y() + t.radius);
+      const Scalar reach = t.radius + list_margin;
+      i0 = clamp_x(t.center.x() - reach);
+      i1 = clamp_x(t.center.x() + reach);
+      j0 = clamp_y(t.center.y() - reach);
+      j1 = clamp_y(t.center.y() + reach);
     };
     int i0, i1, j0, j1;
     for (const Trunk<Scalar>& t : trunks_) {
@@ -254,13 +281,35 @@ class CylinderForest {
     cell_trunk_index_.resize(cell_start_[cells]);
     std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
     for (std::size_t k = 0; k < trunks_.size(); ++k) {
-      span(trunks_[k], i0, i1, j0, j1);
+      const Trunk<Scalar>& t = trunks_[k];
+      span(t, i0, i1, j0, j1);
       for (int j = j0; j <= j1; ++j)
         for (int i = i0; i <= i1; ++i) {
           const std::uint32_t slot = fill[cell_id(i, j)]++;
-          cell_trunks_[slot] = trunks_[k];
+          // Horizontal distance from the cell's rectangle to the disk (0 if they overlap).
+          const Scalar cx0 = x0_ + cell_ * static_cast<Scalar>(i);
+          const Scalar cy0 = y0_ + cell_ * static_cast<Scalar>(j);
+          const Scalar gx = std::max({cx0 - t.center.x(), t.center.x() - (cx0 + cell_), Scalar(0)});
+          const Scalar gy = std::max({cy0 - t.center.y(), t.center.y() - (cy0 + cell_), Scalar(0)});
+          const Scalar gap = std::max(std::sqrt(gx * gx + gy * gy) - t.radius, Scalar(0));
+          cell_trunks_[slot] = CellEntry{t, gap * Scalar(0.999)};  // rounded down: a bound
           cell_trunk_index_[slot] = static_cast<std::uint32_t>(k);
         }
+    }
+    // Each cell's list in increasing gap, so a query inside the cell stops at the first
+    // entry whose gap reaches the best distance (scan_cell).
+    std::vector<std::pair<CellEntry, std::uint32_t>> sorted;
+    for (std::size_t c = 0; c < cells; ++c) {
+      const std::uint32_t b = cell_start_[c], e = cell_start_[c + 1];
+      sorted.clear();
+      for (std::uint32_t k = b; k < e; ++k)
+        sorted.emplace_back(cell_trunks_[k], cell_trunk_index_[k]);
+      std::stable_sort(sorted.begin(), sorted.end(),
+                       [](const auto& l, const auto& r) { return l.first.gap < r.first.gap; });
+      for (std::uint32_t k = b; k < e; ++k) {
+        cell_trunks_[k] = sorted[k - b].first;
+        cell_trunk_index_[k] = sorted[k - b].second;
+      }
     }
   }
 
@@ -279,20 +328,16 @@ class CylinderForest {
     return static_cast<int>(c);
   }
 
-  void visit_cell(int i, int j, const Vector3<Scalar>& p, Nearest& best) const {
-    // Skip a cell farther (horizontally) than the best distance: a trunk listed in it that
-    // could beat the best has the nearest point of its disk in a nearer cell, where it is
-    // listed too (each trunk is listed in every cell its disk's bounding square touches).
-    if (best.distance > Scalar(0)) {
-      const Scalar cx0 = x0_ + cell_ * static_cast<Scalar>(i);
-      const Scalar cy0 = y0_ + cell_ * static_cast<Scalar>(j);
-      const Scalar gx = std::max({cx0 - p.x(), p.x() - (cx0 + cell_), Scalar(0)});
-      const Scalar gy = std::max({cy0 - p.y(), p.y() - (cy0 + cell_), Scalar(0)});
-      if (gx * gx + gy * gy >= best.distance * best.distance) return;
-    }
-    const std::size_t c = cell_id(i, j);
+  // Evaluates every trunk listed in cell c that could beat the best. in_cell: p lies in the
+  // cell, so an entry's gap bounds its distance from below and the sorted scan can stop.
+  template <bool in_cell>
+  void scan_cell(std::size_t c, const Vector3<Scalar>& p, Nearest& best) const {
     for (std::uint32_t e = cell_start_[c], end = cell_start_[c + 1]; e < end; ++e) {
-      const Trunk<Scalar>& t = cell_trunks_[e];
+      // Sorted by gap: the rest are no nearer. A zero gap never stops the scan: such a
+      // trunk may contain p and beat a negative best.
+      const Scalar gap = cell_trunks_[e].gap;
+      if (in_cell && gap > Scalar(0) && gap >= best.distance) break;
+      const Trunk<Scalar>& t = cell_trunks_[e].trunk;
       // Cheap reject without a square root: the distance is at least rho - R, so skip when
       // rho >= best + R.
       const Scalar dx = p.x() - t.center.x(), dy = p.y() - t.center.y();
@@ -303,48 +348,68 @@ class CylinderForest {
     }
   }
 
-  // Ring search outwards from p's (clamped) cell. After rings 0..k every trunk not yet seen
-  // has its disk outside the block of those rings, so its distance is at least the gap from
-  // p to the nearest block side that still has grid beyond it; stop when that gap reaches
-  // the best distance so far (ground and cap included). Ring 0 holds every trunk whose disk
-  // contains p, the only ones that can be nearer than a bound >= 0.
+  // A cell of ring k >= 1 whose rectangle is at least `skip` (horizontally) from p holds no
+  // trunk that can beat the best and is not also listed in a nearer cell (see nearest()).
+  void visit_cell(int i, int j, const Vector3<Scalar>& p, Scalar skip, Nearest& best) const {
+    const Scalar cx0 = x0_ + cell_ * static_cast<Scalar>(i);
+    const Scalar cy0 = y0_ + cell_ * static_cast<Scalar>(j);
+    const Scalar gx = std::max({cx0 - p.x(), p.x() - (cx0 + cell_), Scalar(0)});
+    const Scalar gy = std::max({cy0 - p.y(), p.y() - (cy0 + cell_), Scalar(0)});
+    if (gx * gx + gy * gy >= skip * skip) return;
+    scan_cell<false>(cell_id(i, j), p, best);
+  }
+
+  // Ring search outwards from p's (clamped) cell. With p inside the grid rectangle and
+  // m = margin_: a trunk not listed in the block of rings 0..k has its disk more than m
+  // outside the block, so its distance is at least m plus the gap from p to the nearest block
+  // side that still has grid beyond it; the search stops when that bound reaches the best
+  // distance (ground and cap included). Usually that happens after p's own cell. In ring
+  // k >= 1 (where best > m) a cell at gap >= best - m from p is skipped: a trunk nearer than
+  // best has a point within Chebyshev distance m of its disk at distance < best - m from p,
+  // in a cell that lists it (inside the block, or the bound would not have failed). Ring 0
+  // holds every trunk whose disk contains p, the only ones that can beat a negative best.
+  // Outside the grid rectangle the same holds with m = 0 (no trunk contains p there).
   Nearest nearest(const Vector3<Scalar>& p, bool with_ground) const {
     Nearest best{params_.max_distance, kNone, false};
-    // A NaN query reads as the cap in O(1) (otherwise NaN bounds would never stop the ring
-    // search before it had covered the whole grid).
-    if (std::isnan(p.x()) || std::isnan(p.y()) || std::isnan(p.z())) return best;
     if (with_ground && params_.ground_height) {
       const Scalar dg = p.z() - *params_.ground_height;
       if (dg < best.distance) best = Nearest{dg, kNone, true};
     }
     if (nx_ == 0) return best;
-    // Outside the grid rectangle no trunk contains p, so its horizontal distance to the
-    // rectangle bounds every trunk distance from below. (Inside it the bound is void: a trunk
-    // containing p may be nearer than a negative ground distance.)
-    const Scalar x1 = x0_ + cell_ * static_cast<Scalar>(nx_);
-    const Scalar y1 = y0_ + cell_ * static_cast<Scalar>(ny_);
-    const Scalar gx = std::max({x0_ - p.x(), p.x() - x1, Scalar(0)});
-    const Scalar gy = std::max({y0_ - p.y(), p.y() - y1, Scalar(0)});
-    const Scalar gap = std::sqrt(gx * gx + gy * gy);
-    if (gap > Scalar(0) && gap >= best.distance) return best;
+    const bool in_rect = p.x() >= x0_ && p.x() <= x1_ && p.y() >= y0_ && p.y() <= y1_;
+    Scalar margin = margin_;
+    if (!in_rect) {
+      // Outside the grid rectangle no trunk contains p, so its horizontal distance to the
+      // rectangle bounds every trunk distance from below. (Inside it the bound is void: a
+      // trunk containing p may be nearer than a negative ground distance.)
+      const Scalar gx = std::max({x0_ - p.x(), p.x() - x1_, Scalar(0)});
+      const Scalar gy = std::max({y0_ - p.y(), p.y() - y1_, Scalar(0)});
+      if (!(best.distance > Scalar(0)) || gx * gx + gy * gy >= best.distance * best.distance)
+        return best;
+      margin = Scalar(0);
+    }
 
     const int ci = clamp_x(p.x());
     const int cj = clamp_y(p.y());
     constexpr Scalar inf = std::numeric_limits<Scalar>::infinity();
+    if (in_rect) {
+      scan_cell<true>(cell_id(ci, cj), p, best);
+    } else {
+      scan_cell<false>(cell_id(ci, cj), p, best);
+    }
     for (int k = 0;; ++k) {
-      if (k == 0) {
-        visit_cell(ci, cj, p, best);
-      } else {
+      if (k > 0) {
+        const Scalar skip = best.distance - margin;
         const int i_lo = std::max(ci - k, 0), i_hi = std::min(ci + k, nx_ - 1);
         if (cj - k >= 0)
-          for (int i = i_lo; i <= i_hi; ++i) visit_cell(i, cj - k, p, best);
+          for (int i = i_lo; i <= i_hi; ++i) visit_cell(i, cj - k, p, skip, best);
         if (cj + k < ny_)
-          for (int i = i_lo; i <= i_hi; ++i) visit_cell(i, cj + k, p, best);
+          for (int i = i_lo; i <= i_hi; ++i) visit_cell(i, cj + k, p, skip, best);
         const int j_lo = std::max(cj - k + 1, 0), j_hi = std::min(cj + k - 1, ny_ - 1);
         if (ci - k >= 0)
-          for (int j = j_lo; j <= j_hi; ++j) visit_cell(ci - k, j, p, best);
+          for (int j = j_lo; j <= j_hi; ++j) visit_cell(ci - k, j, p, skip, best);
         if (ci + k < nx_)
-          for (int j = j_lo; j <= j_hi; ++j) visit_cell(ci + k, j, p, best);
+          for (int j = j_lo; j <= j_hi; ++j) visit_cell(ci + k, j, p, skip, best);
       }
       const Scalar left = ci - k > 0 ? p.x() - (x0_ + cell_ * static_cast<Scalar>(ci - k)) : inf;
       const Scalar right =
@@ -353,7 +418,7 @@ class CylinderForest {
       const Scalar up =
           cj + k < ny_ - 1 ? (y0_ + cell_ * static_cast<Scalar>(cj + k + 1)) - p.y() : inf;
       const Scalar bound = std::min({left, right, down, up});
-      if (bound == inf || bound >= best.distance) break;
+      if (bound == inf || bound + margin >= best.distance) break;
     }
     return best;
   }
@@ -364,9 +429,15 @@ class CylinderForest {
   Scalar cell_ = Scalar(2);
   Scalar inv_cell_ = Scalar(0.5);
   Scalar x0_ = Scalar(0), y0_ = Scalar(0);
+  Scalar x1_ = Scalar(0), y1_ = Scalar(0);  // far corner of the grid rectangle (m)
+  Scalar margin_ = Scalar(0);               // m, how far beyond a cell its list reaches
   int nx_ = 0, ny_ = 0;
-  std::vector<std::uint32_t> cell_start_;        // CSR offsets, size nx*ny + 1
-  std::vector<Trunk<Scalar>> cell_trunks_;       // trunk copies in cell order (no indirection)
+  std::vector<std::uint32_t> cell_start_;  // CSR offsets, size nx*ny + 1
+  struct CellEntry {
+    Trunk<Scalar> trunk;  // a copy, in cell order (no indirection)
+    Scalar gap;           // m, lower bound of the horizontal distance from the cell to the disk
+  };
+  std::vector<CellEntry> cell_trunks_;
   std::vector<std::uint32_t> cell_trunk_index_;  // index into trunks_ of each copy
 };
 
