@@ -8,6 +8,13 @@
 // with beta = cos(travel direction, grad d) (risk/risk_weight.hpp). eta / 2 in (0, 1) and
 // w in [0, 1], so S in (S_min, S_max]; S = S_max for d >= l_reduce; S is continuous in d and
 // non-increasing in both the risk eta and the proximity w.
+//
+// Time-aware fields (docs/moving_obstacles.md): the k-th point is nominally reached at
+// start_time + k dt, so the step taken from it reads d as the lower bound over
+// [start_time + k dt, start_time + (k + 1) dt], the time the drone spends on that step,
+// and beta from the gradient at start_time + k dt. A lower d can only slow the step down
+// (S is non-increasing in proximity), so this is the conservative reading. Static fields:
+// unchanged.
 
 #include <algorithm>
 #include <cmath>
@@ -36,6 +43,8 @@ struct GoalExtensionParams {
   bool fixed_step = false;
   /// Guard against a polyline far too long for dt: more points than this is invalid_parameters.
   std::size_t max_points = 100000;
+  /// s, field time of the first point (time-aware fields only; see the header comment).
+  Scalar start_time = Scalar(0);
 };
 
 /// Speed S (m/s) of the step formula above at distance d (m) with direction cosine beta.
@@ -52,7 +61,7 @@ Scalar extension_speed(Scalar d, Scalar beta, const GoalExtensionParams<Scalar>&
 /// invalid_parameters or non_finite_input for bad extension parameters, else success.
 template <typename Scalar>
 Status check_goal_extension_params(const GoalExtensionParams<Scalar>& p) {
-  const Scalar values[] = {p.dt, p.s_min, p.s_max, p.l_reduce, p.d_full, p.alpha};
+  const Scalar values[] = {p.dt, p.s_min, p.s_max, p.l_reduce, p.d_full, p.alpha, p.start_time};
   for (Scalar v : values)
     if (!std::isfinite(v)) return Status::non_finite_input;
   if (!(p.dt > Scalar(0)) || !(p.s_min > Scalar(0)) || p.s_min > p.s_max ||
@@ -72,7 +81,7 @@ template <typename Scalar, typename Field>
 Status extend_goal(const Field& field, const std::vector<Vector3<Scalar>>& waypoints,
                    const GoalExtensionParams<Scalar>& params,
                    std::vector<Vector3<Scalar>>& points) {
-  UNDERSTORY_REQUIRE_DISTANCE_FIELD(Field, Scalar);
+  UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, Scalar);
   points.clear();
   const Status p = check_goal_extension_params(params);
   if (p != Status::success) return p;
@@ -91,7 +100,14 @@ Status extend_goal(const Field& field, const std::vector<Vector3<Scalar>>& waypo
     Scalar speed = params.s_max;
     if (!params.fixed_step) {
       Vector3<Scalar> grad;
-      const Scalar d = field_distance<Scalar>(field, pos, &grad);
+      Scalar d;
+      if constexpr (is_time_aware_field_v<Field, Scalar>) {
+        const Scalar t = params.start_time + Scalar(points.size() - 1) * params.dt;
+        field_distance_at<Scalar>(field, pos, t, &grad);
+        d = field_lower_bound<Scalar>(field, pos, t, t + params.dt);
+      } else {
+        d = field_distance<Scalar>(field, pos, &grad);
+      }
       if (!std::isfinite(d) || !grad.allFinite()) {
         points.clear();
         return Status::field_non_finite;

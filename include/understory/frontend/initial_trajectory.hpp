@@ -8,6 +8,9 @@
 // which is free. dt is multiplied by `dt_shrink` and the extension and fit are redone until
 // q0..q2 are outside every obstacle (d > 0), down to `min_dt`; below it the status is
 // initial_state_unfittable. One dt serves the whole spline (it is uniform).
+// With a time-aware field (docs/moving_obstacles.md), q0..q2 are checked with the lower bound
+// over [start_time, start_time + dt], the first knot interval they shape (start_time is
+// params.extension.start_time); static fields: d(q_k) as before.
 
 #include <algorithm>
 #include <chrono>
@@ -142,7 +145,13 @@ InitialTrajectory make_initial_trajectory(const Field& field,
     }
     bool start_points_free = true;
     for (int k = 0; k < 3; ++k) {
-      const double d = field(Eigen::Vector3d(fit.spline.control_points().col(k)), nullptr);
+      const Eigen::Vector3d q_k = fit.spline.control_points().col(k);
+      double d;
+      if constexpr (is_time_aware_field_v<Field, double>) {
+        d = field_lower_bound<double>(field, q_k, extension.start_time, extension.start_time + dt);
+      } else {
+        d = field(q_k, nullptr);
+      }
       if (!std::isfinite(d)) {
         out.status = Status::field_non_finite;
         out.message = "the distance field returned a non-finite value at an initial control point";

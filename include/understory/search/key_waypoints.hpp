@@ -2,6 +2,8 @@
 // Key waypoints of an A* path by line-of-sight pruning (paper section 3.1): from the last kept
 // point, skip ahead while the straight segment to the next path point stays free, so only the
 // points where the path must bend around an obstacle remain.
+// Time-aware fields (docs/moving_obstacles.md) take the overloads with an ArrivalWindowParams:
+// every sample is tested with the field's lower bound over its arrival window.
 
 #include <algorithm>
 #include <cmath>
@@ -10,6 +12,7 @@
 #include "understory/core/status.hpp"
 #include "understory/core/types.hpp"
 #include "understory/field/distance_field.hpp"
+#include "understory/search/arrival_window.hpp"
 
 namespace understory {
 
@@ -25,6 +28,9 @@ bool segment_is_free(const Field& field, const Vector3<Scalar>& a, const Vector3
                      Scalar clearance, Scalar sample_step, Status& status,
                      Scalar lipschitz = Scalar(1)) {
   UNDERSTORY_REQUIRE_DISTANCE_FIELD(Field, Scalar);
+  static_assert(!is_time_aware_field_v<Field, Scalar>,
+                "understory: a time-aware field needs the segment_is_free overload with an "
+                "ArrivalWindowParams (docs/moving_obstacles.md)");
   const Vector3<Scalar> ab = b - a;
   const Scalar length = ab.norm();
   Scalar s = Scalar(0);  // m, arc length of the current sample from a
@@ -43,6 +49,36 @@ bool segment_is_free(const Field& field, const Vector3<Scalar>& a, const Vector3
   }
 }
 
+/// Time-aware segment test: samples at most sample_step (m) apart, a and b included; the
+/// sample at arc length s from a is free iff field_lower_bound over
+/// arrival_window(window, start_time, |p - origin|, path_length_at_a + s) is >= clearance.
+/// Dense: the Lipschitz skip of the static test would need each sample's bound to cover the
+/// later windows of the samples it skips. Sets status to field_non_finite on NaN/inf.
+template <typename Scalar, typename Field>
+bool segment_is_free(const Field& field, const Vector3<Scalar>& a, const Vector3<Scalar>& b,
+                     Scalar clearance, Scalar sample_step, Status& status,
+                     const ArrivalWindowParams<Scalar>& window, Scalar start_time,
+                     const Vector3<Scalar>& origin, Scalar path_length_at_a) {
+  UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, Scalar);
+  const Vector3<Scalar> ab = b - a;
+  const Scalar length = ab.norm();
+  const Scalar count = std::ceil(length / sample_step);
+  const long samples = count > Scalar(0) ? static_cast<long>(count) : 0;
+  for (long k = 0; k <= samples; ++k) {
+    const Scalar s = samples > 0 ? length * Scalar(k) / Scalar(samples) : Scalar(0);
+    const Vector3<Scalar> p = length > Scalar(0) ? Vector3<Scalar>(a + (s / length) * ab) : a;
+    const TimeInterval<Scalar> w =
+        arrival_window(window, start_time, (p - origin).norm(), path_length_at_a + s);
+    const Scalar d = field_lower_bound<Scalar>(field, p, w.begin, w.end);
+    if (!std::isfinite(d)) {
+      status = Status::field_non_finite;
+      return false;
+    }
+    if (d < clearance) return false;
+  }
+  return true;
+}
+
 /// Line-of-sight pruning of `path` into `waypoints` (cleared first; its capacity is reused).
 /// Greedy: keep path[i] iff the segment from the last kept point to path[i + 1] is not free
 /// (segment_is_free with clearance, sample_step and lipschitz; use sample_step <=
@@ -57,6 +93,9 @@ Status key_waypoints(const Field& field, const std::vector<Vector3<Scalar>>& pat
                      Scalar sample_step, std::vector<Vector3<Scalar>>& waypoints,
                      Scalar lipschitz = Scalar(1)) {
   UNDERSTORY_REQUIRE_DISTANCE_FIELD(Field, Scalar);
+  static_assert(!is_time_aware_field_v<Field, Scalar>,
+                "understory: a time-aware field needs the key_waypoints overload with an "
+                "ArrivalWindowParams and start_time (docs/moving_obstacles.md)");
   waypoints.clear();
   if (!std::isfinite(clearance) || !std::isfinite(sample_step) || !std::isfinite(lipschitz))
     return Status::non_finite_input;
@@ -82,6 +121,52 @@ Status key_waypoints(const Field& field, const std::vector<Vector3<Scalar>>& pat
   }
   if (path.size() > 1) waypoints.push_back(path.back());
   return Status::success;
+}
+
+/// Time-aware pruning: as above, with every segment tested by the time-aware segment_is_free
+/// from path.front() at start_time (s), the path length of a kept point being that of the
+/// pruned polyline up to it (the drone flies the pruned polyline). Also invalid_parameters
+/// or non_finite_input for a bad window or start_time. Static fields give the same waypoints
+/// as the overload above (they ignore the window).
+template <typename Scalar, typename Field>
+Status key_waypoints(const Field& field, const std::vector<Vector3<Scalar>>& path, Scalar clearance,
+                     Scalar sample_step, std::vector<Vector3<Scalar>>& waypoints,
+                     const ArrivalWindowParams<Scalar>& window, Scalar start_time,
+                     Scalar lipschitz = Scalar(1)) {
+  UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, Scalar);
+  if constexpr (!is_time_aware_field_v<Field, Scalar>) {
+    (void)window;
+    (void)start_time;
+    return key_waypoints(field, path, clearance, sample_step, waypoints, lipschitz);
+  } else {
+    waypoints.clear();
+    if (!std::isfinite(clearance) || !std::isfinite(sample_step) || !std::isfinite(start_time))
+      return Status::non_finite_input;
+    if (const Status w = check_arrival_window(window); w != Status::success) return w;
+    if (path.empty() || !(sample_step > Scalar(0))) return Status::invalid_parameters;
+    for (const Vector3<Scalar>& p : path)
+      if (!p.allFinite()) return Status::non_finite_input;
+
+    Status status = Status::success;
+    waypoints.push_back(path.front());
+    std::size_t anchor = 0;
+    Scalar anchor_length = Scalar(0);  // m, pruned-polyline length from path.front()
+    for (std::size_t i = 1; i + 1 < path.size(); ++i) {
+      const bool free = segment_is_free(field, path[anchor], path[i + 1], clearance, sample_step,
+                                        status, window, start_time, path.front(), anchor_length);
+      if (status != Status::success) {
+        waypoints.clear();
+        return status;
+      }
+      if (!free) {
+        anchor_length += (path[i] - path[anchor]).norm();
+        waypoints.push_back(path[i]);
+        anchor = i;
+      }
+    }
+    if (path.size() > 1) waypoints.push_back(path.back());
+    return Status::success;
+  }
 }
 
 }  // namespace understory
