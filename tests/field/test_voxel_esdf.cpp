@@ -157,6 +157,27 @@ TEST_CASE("VoxelEsdf on a full-size window matches brute force on samples", "[fi
   CHECK(occupied_samples >= 15);
 }
 
+TEST_CASE("VoxelEsdf on speckled full-size windows matches brute force on samples",
+          "[field][esdf]") {
+  // 1%, 5% and 30% random occupancy at 100 x 100 x 45: lines whose transform finishes within
+  // a few shifts, lines that need the envelope, and mixes of both in one tile.
+  std::mt19937_64 rng(26);
+  std::uniform_int_distribution<int> ux(0, 99), uz(0, 44);
+  for (const double density : {0.01, 0.05, 0.3}) {
+    Esdf esdf(grid_params(100, 100, 45));
+    fill_random(esdf, rng, density);
+    esdf.update();
+    const BruteForce brute(esdf);
+    for (int i = 0; i < 120; ++i) {
+      Eigen::Vector3i v(ux(rng), ux(rng), uz(rng));
+      if (i % 4 == 0) {
+        while (!esdf.occupied(v)) v = Eigen::Vector3i(ux(rng), ux(rng), uz(rng));
+      }
+      REQUIRE(esdf.voxel_distance(v) == Approx(brute(v)).margin(1e-12));
+    }
+  }
+}
+
 TEST_CASE("VoxelEsdf gradient and Hessian are those of the trilinear interpolant",
           "[field][esdf]") {
   std::mt19937_64 rng(23);
@@ -210,19 +231,30 @@ TEST_CASE("VoxelEsdf out-of-grid queries follow the policy and never read outsid
     const double nan = std::numeric_limits<double>::quiet_NaN();
     const double inf = std::numeric_limits<double>::infinity();
     const Eigen::Vector3d lo = params.origin, hi = params.origin + 0.1 * params.size.cast<double>();
-    const std::vector<Eigen::Vector3d> outside = {lo - Eigen::Vector3d(1e-9, 0, 0),
-                                                  hi + Eigen::Vector3d(0, 0, 1e-9),
-                                                  Eigen::Vector3d(1e9, 0, 0),
-                                                  Eigen::Vector3d(-1e300, 1e300, 0),
-                                                  Eigen::Vector3d(nan, 1.5, 0),
-                                                  Eigen::Vector3d(0, inf, 0),
-                                                  Eigen::Vector3d(lo.x(), lo.y(), hi.z() + 0.05)};
+    const std::vector<Eigen::Vector3d> outside = {
+        lo - Eigen::Vector3d(1e-9, 0, 0), hi + Eigen::Vector3d(0, 0, 1e-9),
+        Eigen::Vector3d(1e9, 0, 0),       Eigen::Vector3d(-1e300, 1e300, 0),
+        Eigen::Vector3d(0, inf, 0),       Eigen::Vector3d(lo.x(), lo.y(), hi.z() + 0.05)};
     for (const Eigen::Vector3d& x : outside) {
       Eigen::Vector3d g = Eigen::Vector3d::Constant(7);
       Eigen::Matrix3d H = Eigen::Matrix3d::Constant(7);
       CHECK(esdf(x, &g, &H) == expected);
       CHECK(g.norm() == 0.0);
       CHECK(H.norm() == 0.0);
+    }
+    // NaN is not "outside": value, gradient and Hessian are NaN, so the caller can name it.
+    for (int axis = 0; axis < 3; ++axis) {
+      Eigen::Vector3d x = lo + Eigen::Vector3d(0.25, 0.25, 0.25);
+      x[axis] = nan;
+      Eigen::Vector3d g = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+      CHECK(std::isnan(esdf(x, nullptr)));
+      CHECK(std::isnan(esdf(x, &g)));
+      CHECK(g.array().isNaN().all());
+      g.setZero();
+      CHECK(std::isnan(esdf(x, &g, &H)));
+      CHECK(g.array().isNaN().all());
+      CHECK(H.array().isNaN().all());
     }
     // The half-voxel rim inside the box holds the boundary centre value.
     const Eigen::Vector3i corner(0, 0, 0);
@@ -300,6 +332,8 @@ TEST_CASE("VoxelEsdf rejects bad parameters with a named status", "[field][esdf]
   const Esdf empty(flat);
   CHECK(empty.status() == Status::invalid_parameters);
   CHECK(empty(empty.params().origin, nullptr) == flat.outside_distance);
+  CHECK(
+      std::isnan(empty(Eigen::Vector3d(0, std::numeric_limits<double>::quiet_NaN(), 0), nullptr)));
   CHECK(empty.voxel_distance(Eigen::Vector3i(0, 0, 0)) == flat.outside_distance);
   bad.update();
   bad.recenter(Eigen::Vector3d(1, 1, 1));

@@ -61,6 +61,9 @@ class VoxelEsdf {
     envelope_apex_.assign(static_cast<std::size_t>(longest), 0);
     envelope_num_.assign(static_cast<std::size_t>(longest), 0);
     envelope_den_.assign(static_cast<std::size_t>(longest), 1);
+    shift_line_.assign(static_cast<std::size_t>(longest) + 2 * kMaxShifts, 0);
+    std::fill(shift_line_.begin(), shift_line_.begin() + kMaxShifts, std::int32_t(1) << 30);
+    shift_out_.assign(static_cast<std::size_t>(longest), 0);
     const std::size_t tile =
         static_cast<std::size_t>(nx_) * static_cast<std::size_t>(std::max(ny_, nz_));
     tile_.assign(tile, 0);
@@ -179,7 +182,8 @@ class VoxelEsdf {
   /// Trilinear interpolation of the voxel-centre distances, and the exact gradient of the
   /// interpolant (C0 across cell faces: one-sided there). Between the outermost centres and
   /// the grid faces the value is held constant along that axis (zero derivative); outside
-  /// the grid box the policy value with zero gradient.
+  /// the grid box (including +-inf) the policy value with zero gradient. A NaN coordinate
+  /// gives NaN value, gradient and Hessian.
   Scalar operator()(const Vector3<Scalar>& p, Vector3<Scalar>* gradient) const {
     return (*this)(p, gradient, nullptr);
   }
@@ -188,6 +192,14 @@ class VoxelEsdf {
   /// axis within a cell) and the mixed terms of the trilinear form.
   Scalar operator()(const Vector3<Scalar>& p, Vector3<Scalar>* gradient,
                     Matrix3<Scalar>* hessian) const {
+    if (std::isnan(p.x()) || std::isnan(p.y()) || std::isnan(p.z())) {
+      // NaN in, NaN out (value, gradient, Hessian): the caller can name the bad query (the
+      // planner reports Status::field_non_finite) instead of reading the outside value.
+      constexpr Scalar nan = std::numeric_limits<Scalar>::quiet_NaN();
+      if (gradient) gradient->setConstant(nan);
+      if (hessian) hessian->setConstant(nan);
+      return nan;
+    }
     if (distance_.empty()) {  // invalid parameters: no voxels, everything is outside
       if (gradient) gradient->setZero();
       if (hessian) hessian->setZero();
@@ -264,6 +276,7 @@ class VoxelEsdf {
 
  private:
   static constexpr std::int32_t kInf = std::numeric_limits<std::int32_t>::max();
+  static constexpr int kMaxShifts = 8;  // shift_pass gives up beyond 8 voxels
 
   static Status validate(const Params& p) {
     if (!p.origin.allFinite() || !std::isfinite(p.resolution) || !std::isfinite(p.outside_distance))
@@ -333,6 +346,7 @@ class VoxelEsdf {
         tile_occupied_[static_cast<std::size_t>(x) * ulen + q] = osrc[x];
       }
     }
+    Backoff free_backoff, occupied_backoff;
     for (int x = 0; x < lines; ++x) {
       std::int32_t* f = tile_.data() + static_cast<std::size_t>(x) * ulen;
       const std::uint8_t* occ = tile_occupied_.data() + static_cast<std::size_t>(x) * ulen;
@@ -342,25 +356,83 @@ class VoxelEsdf {
       // kind it lacks. Outputs reading f of their own kind are unaffected by the other
       // sign's pass, so the order does not matter. Few outputs: local scans are cheaper.
       const int n_free = len - n_occupied;
-      if (n_free > 0) {
-        if (8 * n_free <= len) {
-          local_pass<false>(f, occ, len);
-        } else {
-          envelope_pass<false>(f, occ, len);
-        }
-      }
-      if (n_occupied > 0) {
-        if (8 * n_occupied <= len) {
-          local_pass<true>(f, occ, len);
-        } else {
-          envelope_pass<true>(f, occ, len);
-        }
-      }
+      if (n_free > 0) transform_kind<false>(f, occ, len, n_free, free_backoff);
+      if (n_occupied > 0) transform_kind<true>(f, occ, len, n_occupied, occupied_backoff);
     }
     for (int q = 0; q < len; ++q) {
       std::int32_t* dst = squared_.data() + base + static_cast<std::size_t>(q) * stride;
       for (int x = 0; x < lines; ++x) dst[x] = tile_[static_cast<std::size_t>(x) * ulen + q];
     }
+  }
+
+  // Neighbouring lines look alike: after shift_pass fails on a line, the next `skip` lines
+  // go straight to the envelope, skip doubling (1, 2, 4, .. 16) while failures repeat.
+  struct Backoff {
+    int skip = 0;
+    int after_failure = 1;
+  };
+
+  // One kind's pass over one line: local scans when the kind has few voxels in the line;
+  // otherwise shifted minima (cheap where every output is near the other kind), falling back
+  // to the lower envelope when they would need too many shifts (see Backoff).
+  template <bool inside>
+  void transform_kind(std::int32_t* f, const std::uint8_t* occ, int len, int outputs,
+                      Backoff& backoff) {
+    if (8 * outputs <= len) {
+      local_pass<inside>(f, occ, len);
+      return;
+    }
+    if (backoff.skip > 0) {
+      --backoff.skip;
+    } else if (shift_pass<inside>(f, occ, len)) {
+      backoff.after_failure = 1;
+      return;
+    } else {
+      backoff.skip = backoff.after_failure;
+      backoff.after_failure = std::min(2 * backoff.after_failure, 16);
+    }
+    envelope_pass<inside>(f, occ, len);
+  }
+
+  // The 1-D transform as out(q) = min over d of d^2 + g(q -+ d), with g the line with the
+  // other kind's voxels at 0, for d = 1, 2, ... as whole-line passes (branch-free and
+  // vectorisable); out(q) is final once (d + 1)^2 >= out(q), so the line is done when that
+  // holds for its largest output. Gives up (false, line untouched) after kMaxShifts shifts.
+  // int32 with kInf as kBig = 2^30 (above any real squared distance: validate() keeps the
+  // squared diagonal below it), so d^2 + g stays within int32. Exact.
+  template <bool inside>
+  bool shift_pass(std::int32_t* f, const std::uint8_t* occ, int n) {
+    constexpr std::int32_t kBig = std::int32_t(1) << 30;
+    // g padded by kMaxShifts values of kBig on each side, so no shift reads out of the line.
+    std::int32_t* g = shift_line_.data() + kMaxShifts;
+    std::int32_t* out = shift_out_.data();
+    std::int32_t top = 0;
+    for (int q = 0; q < n; ++q) {
+      const std::int32_t fq = f[q] == kInf ? kBig : f[q];
+      const std::int32_t gq = (occ[q] != 0) == inside ? fq : 0;
+      g[q] = gq;
+      out[q] = gq;
+      top = std::max(top, gq);
+    }
+    std::fill(g + n, g + n + kMaxShifts, kBig);
+    for (int d = 1; static_cast<std::int64_t>(d) * d < top; ++d) {
+      if (d > kMaxShifts || d >= n) {
+        // d >= n: no voxel of the line is left to reach; the rest have no site.
+        if (d < n) return false;
+        break;
+      }
+      const std::int32_t d2 = d * d;
+      top = 0;
+      for (int q = 0; q < n; ++q) {
+        const std::int32_t m = d2 + std::min(g[q - d], g[q + d]);
+        const std::int32_t o = std::min(out[q], m);
+        out[q] = o;
+        top = std::max(top, o);
+      }
+    }
+    for (int q = 0; q < n; ++q)
+      if ((occ[q] != 0) == inside) f[q] = out[q] >= kBig ? kInf : out[q];
+    return true;
   }
 
   // One 1-D squared distance transform (F&H, lower envelope of the parabolas
@@ -477,7 +549,8 @@ class VoxelEsdf {
   std::vector<Scalar> distance_;        // signed distance (m) at voxel centres
   std::vector<int> envelope_sites_;     // F&H: parabola apexes
   std::vector<std::int64_t> envelope_apex_, envelope_num_, envelope_den_;  // F&H envelope
-  std::vector<std::int32_t> tile_;  // gathered lines, contiguous
+  std::vector<std::int32_t> shift_line_, shift_out_;  // shift_pass: padded line, output
+  std::vector<std::int32_t> tile_;                    // gathered lines, contiguous
   std::vector<std::uint8_t> tile_occupied_;
 };
 
