@@ -27,6 +27,26 @@
 
 namespace understory {
 
+namespace detail {
+/// A field seen from a frame whose origin is at `origin` (world m): queries p + origin.
+/// Forwards the Hessian overload only when the field has one, so the cost's choice between
+/// the exact and the finite-difference Hessian is the field's, as without the shift.
+template <typename Field>
+struct LocalFrameField {
+  const Field& field;
+  Eigen::Vector3d origin;
+
+  double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
+    return field_distance<double>(field, Eigen::Vector3d(p + origin), gradient);
+  }
+  template <typename F = Field, std::enable_if_t<has_hessian_v<F, double>, int> = 0>
+  double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* gradient,
+                    Eigen::Matrix3d* hessian) const {
+    return field_distance_hessian<double>(field, Eigen::Vector3d(p + origin), gradient, hessian);
+  }
+};
+}  // namespace detail
+
 /// Wall-clock time of each stage of one plan() call (ms).
 struct PlanTimings {
   double astar_ms = 0.0;
@@ -64,13 +84,38 @@ struct PlanResult {
 class Planner {
  public:
   explicit Planner(PlannerParams params = {})
-      : params_(params), astar_(astar_params(params)), solver_(params.solver) {}
+      : params_(params), astar_(astar_params(params)), solver_(params.solver) {
+    reserve_search();
+  }
 
   const PlannerParams& params() const { return params_; }
   void set_params(const PlannerParams& params) {
     params_ = params;
     astar_ = AStar<double>(astar_params(params));
     solver_ = Lbfgs<double>(params.solver);
+    reserve_search();
+  }
+
+  /// Upper bound on the A* lattice of one plan() call whose start and goal z lie inside
+  /// [box_min_z, box_max_z]: the box spans |delta| + 2 margin on each axis with
+  /// |delta| <= horizon, z clipped to the band. With c = |delta_z|, (a + 2m)(b + 2m) is at
+  /// most (sqrt((h^2 - c^2) / 2) + 2m)^2 (AM-GM, a^2 + b^2 = h^2 - c^2); the product with
+  /// min(c + 2m, band) is maximised over c on a fine grid, plus one node per axis for the
+  /// lattice's rounding. Boxes outside this bound (start or goal outside the band) still work;
+  /// they grow the buffers as before.
+  static std::size_t astar_box_bound(const PlannerParams& p) {
+    const double h = p.horizon, m2 = 2.0 * p.box_margin, band = p.box_max_z - p.box_min_z;
+    const double res = p.resolution;
+    double best = 0.0;
+    constexpr int kSteps = 1000;
+    for (int k = 0; k <= kSteps; ++k) {
+      const double c = h * k / kSteps;
+      const double side = std::sqrt(std::max(0.0, (h * h - c * c) / 2.0)) + m2;
+      const double nodes_xy = side / res + 2.0;
+      const double nodes_z = std::min(c + m2, band) / res + 2.0;
+      best = std::max(best, nodes_xy * nodes_xy * nodes_z);
+    }
+    return static_cast<std::size_t>(std::min(best, 1e12));
   }
 
   /// Empty string when params are usable, else what is wrong with them.
@@ -300,6 +345,12 @@ class Planner {
     return buffer;
   }
 
+  // The A* buffers sized once for the params (a long-running planner's memory stays flat;
+  // docs/robustness.md, soak). Skipped for unusable params: plan() reports those.
+  void reserve_search() {
+    if (check_params(params_).empty()) astar_.reserve(astar_box_bound(params_));
+  }
+
   static AStarParams<double> astar_params(const PlannerParams& p) {
     AStarParams<double> a;
     a.resolution = p.resolution;
@@ -335,19 +386,23 @@ class Planner {
     const Eigen::Index first = cost_params.fixed_start;
     const Eigen::Index free_count = n - cost_params.fixed_start - cost_params.fixed_end;
     if (free_count <= 0) return true;
-    work_points_ = spline.control_points();
+    // The back end works in a frame centred at q0: the solver's convergence test is relative
+    // to |x|, and the cost's differences of control points (jerk, velocity, acceleration)
+    // would lose their low digits to world coordinates far from the origin (at 1e6 m a
+    // coordinate's rounding, 1e-10 m, is 1e-7 of a typical jerk difference). Only the field
+    // sees world coordinates, through LocalFrameField.
+    const Eigen::Vector3d origin = spline.control_points().col(0);
+    work_points_ = spline.control_points().colwise() - origin;
     work_gradient_.resize(3, n);
     const double dt = spline.dt();
     const TotalCost<double> cost(cost_params);
-    // The solver works on offsets from q0: its convergence test is relative to |x|, and
-    // world coordinates far from the origin (1e6 m) would make it stop at once.
-    const Eigen::Vector3d origin = work_points_.col(0);
+    const detail::LocalFrameField<Field> local_field{field, origin};
     auto free_block = [&]() { return work_points_.middleCols(first, free_count); };
-    offsets_ = free_block().colwise() - origin;
+    offsets_ = free_block();
     x_ = Eigen::Map<const Eigen::VectorXd>(offsets_.data(), 3 * free_count);
     auto objective = [&](const Eigen::VectorXd& x, Eigen::VectorXd& grad) -> double {
-      free_block() = Eigen::Map<const Eigen::Matrix3Xd>(x.data(), 3, free_count).colwise() + origin;
-      const double f = cost.evaluate(field, work_points_, dt, work_gradient_);
+      free_block() = Eigen::Map<const Eigen::Matrix3Xd>(x.data(), 3, free_count);
+      const double f = cost.evaluate(local_field, work_points_, dt, work_gradient_);
       grad = Eigen::Map<const Eigen::VectorXd>(work_gradient_.col(first).data(), 3 * free_count);
       return f;
     };
@@ -357,7 +412,8 @@ class Planner {
     r.solver_evaluations += result.evaluations;
     if (!x_.allFinite()) return false;
     if (result.status == LbfgsStatus::non_finite_input) return false;
-    free_block() = Eigen::Map<const Eigen::Matrix3Xd>(x_.data(), 3, free_count).colwise() + origin;
+    free_block() = Eigen::Map<const Eigen::Matrix3Xd>(x_.data(), 3, free_count);
+    work_points_.colwise() += origin;
     spline = UniformBSpline<double, 3>(work_points_, dt);
     return spline.valid();
   }

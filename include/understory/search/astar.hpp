@@ -93,9 +93,20 @@ class AStar {
   void set_params(const AStarParams<Scalar>& params) { params_ = params; }
   const AStarResult<Scalar>& result() const { return result_; }
 
+  /// Sizes the node table and the heap for boxes of up to `box_nodes` lattice nodes now, so
+  /// that searches in such boxes never grow them (and a long-running caller's peak memory is
+  /// reached at once instead of stepping up with the largest box seen). Capped at
+  /// max_box_nodes; costs 48 bytes per node (double).
+  void reserve(std::size_t box_nodes) {
+    box_nodes = std::min(box_nodes, params_.max_box_nodes);
+    if (nodes_.size() < box_nodes) nodes_.resize(box_nodes);
+    heap_.reserve(box_nodes);
+  }
+
   /// Searches from start to goal inside [box_min, box_max] (m). The returned reference stays
   /// valid until the next call. Buffers (node table, heap, path) are kept between calls, so once
-  /// they have grown to the largest box and path seen, a search does not allocate.
+  /// they have grown to the largest box and path seen (or to reserve()), a search does not
+  /// allocate.
   template <typename Field>
   const AStarResult<Scalar>& search(const Field& field, const Vector3<Scalar>& start,
                                     const Vector3<Scalar>& goal, const Vector3<Scalar>& box_min,
