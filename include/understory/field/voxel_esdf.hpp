@@ -470,13 +470,23 @@ class VoxelEsdf {
       den[k] = s_den;
     }
     if (k < 0) return;  // no site: values stay kInf
-    int j = 0;
-    for (int q = 0; q < n; ++q) {
-      if ((occ[q] != 0) != inside) continue;
-      const std::int64_t q64 = q;
-      while (j < k && num[j + 1] < q64 * den[j + 1]) ++j;
-      // (q - v)^2 + f(v) = q^2 - 2 q v + a(v): needs no copy of the input line.
-      f[q] = static_cast<std::int32_t>(q64 * q64 - 2 * q64 * v[j] + apex[j]);
+    // Parabola j is lowest for q in (z_j, z_{j+1}]: an integer range from floor(z_j) + 1
+    // to floor(z_{j+1}), filled by a branch-free loop over the line's outputs.
+    int q = 0;
+    for (int j = 0; j <= k && q < n; ++j) {
+      int end = n - 1;
+      if (j < k) {
+        const std::int64_t a = num[j + 1], b = den[j + 1];             // b > 0
+        const std::int64_t fl = a >= 0 ? a / b : -((-a + b - 1) / b);  // floor(a / b)
+        end = static_cast<int>(std::min<std::int64_t>(fl, n - 1));
+      }
+      const std::int64_t vj = v[j], aj = apex[j];
+      for (; q <= end; ++q) {
+        // (q - v)^2 + f(v) = q^2 - 2 q v + a(v): needs no copy of the input line.
+        const std::int64_t q64 = q;
+        const std::int32_t value = static_cast<std::int32_t>(q64 * q64 - 2 * q64 * vj + aj);
+        f[q] = (occ[q] != 0) == inside ? value : f[q];
+      }
     }
   }
 
