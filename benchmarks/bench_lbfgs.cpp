@@ -65,6 +65,11 @@ struct Outcome {
   int to_target = -1;
   std::string status;
   bool converged = false;
+  /// The returned x passes the common gradient test |g| <= 1e-8 max(1, |x|), checked by one
+  /// extra evaluation outside the count. NLopt tests every evaluation (line-search trials
+  /// included) and returns the best point seen, which need not be the one that passed.
+  bool certified = false;
+  double gradient_ratio = std::numeric_limits<double>::quiet_NaN();  ///< |g| / (1e-8 max(1, |x|))
 };
 
 /// Every solver evaluates the problem through this, so counting is identical for all.
@@ -92,13 +97,26 @@ struct Solver {
   std::function<Outcome(const Problem&)> solve;
 };
 
-bool gradient_small(int n, const double* x, const double* g) {
+/// |g| / (kGradientTolerance max(1, |x|)): the common gradient test passes when <= 1.
+double gradient_ratio(int n, const double* x, const double* g) {
   double xx = 0, gg = 0;
   for (int i = 0; i < n; ++i) {
     xx += x[i] * x[i];
     gg += g[i] * g[i];
   }
-  return std::sqrt(gg) <= kGradientTolerance * std::max(1.0, std::sqrt(xx));
+  return std::sqrt(gg) / (kGradientTolerance * std::max(1.0, std::sqrt(xx)));
+}
+
+bool gradient_small(int n, const double* x, const double* g) {
+  return gradient_ratio(n, x, g) <= 1.0;
+}
+
+/// Fills the certification fields from the returned x (not counted as an evaluation).
+void certify(const Problem& p, const double* x, Outcome& out) {
+  std::vector<double> g(p.n);
+  const double f = p.evaluate(p.n, x, g.data());
+  out.gradient_ratio = std::isfinite(f) ? gradient_ratio(p.n, x, g.data()) : out.gradient_ratio;
+  out.certified = out.gradient_ratio <= 1.0;
 }
 
 Outcome understory_solve(const Problem& p, understory::LineSearch line_search) {
@@ -118,6 +136,7 @@ Outcome understory_solve(const Problem& p, understory::LineSearch line_search) {
   counter.fill(out);
   out.f = r.f;
   out.status = understory::to_string(r.status);
+  certify(p, x.data(), out);
   return out;
 }
 
@@ -146,6 +165,7 @@ Outcome lbfgspp_solve(const Problem& p, int linesearch) {
     const int iterations = solver.minimize(f, x, fx);
     out.f = fx;
     out.status = iterations >= kMaxIterations ? "max_iterations" : "converged";
+    certify(p, x.data(), out);
   } catch (const std::exception& e) {
     out.f = best;
     out.status = std::string("threw: ") + e.what();
@@ -173,8 +193,9 @@ Outcome liblbfgs_solve(const Problem& p) {
   CountingObjective counter{&p};
   lbfgsfloatval_t fx = 0;
   const int code = lbfgs(p.n, x, &fx, liblbfgs_evaluate, nullptr, &counter, &param);
-  lbfgs_free(x);
   Outcome out;
+  certify(p, x, out);
+  lbfgs_free(x);
   out.f = fx;
   counter.fill(out);
   out.status = "code " + std::to_string(code);
@@ -212,6 +233,7 @@ Outcome nlopt_solve(const Problem& p) {
   nlopt_destroy(opt);
   Outcome out;
   out.f = minf;
+  certify(p, x.data(), out);
   instance.counter.fill(out);
   out.status = "code " + std::to_string(static_cast<int>(code));
   return out;
@@ -327,6 +349,12 @@ void print_table(bool verbose) {
     for (const Problem& p : problems) count += outcomes()[s][p.name].converged ? 1 : 0;
     std::printf(" %d/%zu |", count, problems.size());
   }
+  std::printf("\n| **returned x passes the gradient test** | |");
+  for (const auto& s : names) {
+    int count = 0;
+    for (const Problem& p : problems) count += outcomes()[s][p.name].certified ? 1 : 0;
+    std::printf(" %d/%zu |", count, problems.size());
+  }
   std::printf("\n| **median / mean evaluations** | |");
   for (const auto& s : names) {
     std::vector<double> evals;
@@ -377,12 +405,13 @@ void print_table(bool verbose) {
     }
   std::printf(
       "\n\nCells: converged, evaluations to stop (evaluations to target), median "
-      "wall time.\nStops without convergence:\n");
+      "wall time.\nStops without convergence or whose returned x fails the gradient test:\n");
   for (const auto& s : names) {
     for (const Problem& p : problems) {
       const Outcome& o = outcomes()[s][p.name];
-      if (!o.converged || verbose) {
-        std::printf("- %s on %s: f = %.9g, %s\n", s.c_str(), p.name.c_str(), o.f, o.status.c_str());
+      if (!o.converged || !o.certified || verbose) {
+        std::printf("- %s on %s: f = %.9g, |g| / (1e-8 max(1, |x|)) = %.3g, %s\n", s.c_str(),
+                    p.name.c_str(), o.f, o.gradient_ratio, o.status.c_str());
       }
     }
   }
