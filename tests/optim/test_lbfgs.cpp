@@ -411,8 +411,9 @@ TEST_CASE("a trial that rounds to the start of its line search costs no evaluati
           "[optim][lbfgs]") {
   // Meyer (condition ~1e20) ends in line searches whose steps shrink below the rounding of
   // x; before line_search.hpp's evaluate_trial those trials were evaluated (764 evaluations
-  // with More-Thuente, same iterates, now 657). Every evaluation after the first must be at
-  // a point different from the start of the running line search, i.e. the last accepted x.
+  // with More-Thuente; 657 with the skip alone, same iterates). Every evaluation after the
+  // first must be at a point different from the start of the running line search, i.e. the
+  // last accepted x.
   const auto problems = understory::mgh::problems<double>();
   const auto meyer = std::find_if(problems.begin(), problems.end(),
                                   [](const auto& p) { return p.name == "meyer"; });
@@ -444,4 +445,24 @@ TEST_CASE("a trial that rounds to the start of its line search costs no evaluati
     CHECK(r.evaluations == evaluations);
     CHECK(understory::mgh::reaches_minimum(r.f, meyer->minima, 1e-5, 1e-10));
   }
+}
+
+TEST_CASE("a bracket narrower than the rounding of x counts as collapsed", "[optim][lbfgs]") {
+  using understory::line_search_detail::collapsed_in_x;
+  VectorX<double> x0(2), d(2);
+  x0 << 1e8, -3.0;
+  d << 1.0, 0.0;  // only the first component moves; eps * 1e8 = 2.2e-8
+  CHECK(collapsed_in_x(x0, d, 0.0, 1e-9));
+  CHECK(collapsed_in_x(x0, d, 5.0, 5.0 + 1e-9));
+  CHECK_FALSE(collapsed_in_x(x0, d, 0.0, 1e-7));
+  // A component at zero resolves any nonzero move.
+  d << 1.0, 1e-30;
+  x0 << 1e8, 0.0;
+  CHECK_FALSE(collapsed_in_x(x0, d, 0.0, 1e-9));
+  // float: eps * 1e3 = 1.2e-4
+  VectorX<float> xf(1), df(1);
+  xf << 1e3f;
+  df << 1.0f;
+  CHECK(collapsed_in_x(xf, df, 0.0f, 1e-5f));
+  CHECK_FALSE(collapsed_in_x(xf, df, 0.0f, 1e-3f));
 }

@@ -106,6 +106,21 @@ int evaluate_trial(Objective& objective, const Eigen::Matrix<Scalar, Eigen::Dyna
   return 1;
 }
 
+/// True when the interval [t_low, t_high] along d spans at most one rounding unit of x in
+/// every component, |(t_high - t_low) d_i| <= eps |x0_i + t_low d_i|: no trial inside it can
+/// be told apart from its ends, so the interval has collapsed in x even where it has not in
+/// t. The step-space test (t_high - t_low <= step_tolerance t_high) never fires on an
+/// interval [0, t_high] that shrinks towards the start, which is where searches end at the
+/// rounding floor (Meyer; the planner on the voxel field).
+template <typename Scalar>
+bool collapsed_in_x(const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>& x0,
+                    const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>& d, Scalar t_low,
+                    Scalar t_high) {
+  return (((t_high - t_low) * d).cwiseAbs().array() <=
+          std::numeric_limits<Scalar>::epsilon() * (x0 + t_low * d).cwiseAbs().array())
+      .all();
+}
+
 template <typename Scalar>
 bool finite_point(Scalar f, const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>& grad) {
   return std::isfinite(f) && grad.allFinite();
@@ -321,6 +336,7 @@ LineSearchResult<Scalar> more_thuente_search(
     // a step bound reached (dcsrch's warnings).
     if (bracketed && (stp <= stmin || stp >= stmax)) break;
     if (bracketed && stmax - stmin <= settings.step_tolerance * stmax) break;
+    if (bracketed && line_search_detail::collapsed_in_x(x0, d, stmin, stmax)) break;
     if (stp >= settings.max_step && fx <= ftest && dg <= gtest) break;
     if (stp <= settings.min_step && (fx > ftest || dg >= gtest)) break;
 
@@ -408,6 +424,7 @@ LineSearchResult<Scalar> lewis_overton_search(
     if (std::isfinite(upper)) {
       t = Scalar(0.5) * (lower + upper);
       if (upper - lower <= settings.step_tolerance * upper || t < settings.min_step) break;
+      if (line_search_detail::collapsed_in_x(x0, d, lower, upper)) break;
     } else {
       t = Scalar(2) * t;
       if (t > settings.max_step) break;
