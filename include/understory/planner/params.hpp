@@ -44,6 +44,9 @@ struct PlannerParams {
   double time_stretch = 1.25;           ///< factor on dt per limit retry
   double limit_tolerance = 0.05;        ///< post-check accepts |v| <= (1+tol) v_max, same for a
   double check_step = 0.01;             ///< post-check sampling period (s)
+  /// s, slack on the latest time A* and the key waypoints assume the drone reaches a point
+  /// with a time-aware field (search/arrival_window.hpp, docs/moving_obstacles.md).
+  double arrival_slack = 0.5;
   LbfgsParameters<double> solver = default_solver_parameters();
 
   static CostWeights<double> paper_weights_with_feasibility(double feasibility) {

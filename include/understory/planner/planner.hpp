@@ -4,6 +4,13 @@
 //   B-spline fit from the current state -> L-BFGS on J = l1 Js + l2 Jc + l3 Jd + l4 Je + la Jea
 //   -> post-check (clearance, limits) with bounded retries.
 // A trajectory is returned as a success only after it passed the post-check.
+//
+// Time-aware fields (moving obstacles, docs/moving_obstacles.md): plan(field, start, goal,
+// start_time) puts the spline's time 0 at start_time on the field's clock. A* judges nodes on
+// arrival windows, key waypoints and the goal extension read lower bounds over the times the
+// drone can be there, the back end reads knot i at start_time + (i - 1) dt, and the post-check
+// certifies d(p(t), start_time + t) between samples with the field's lower bound over each
+// sample's time interval. A static field takes exactly the code paths it took before.
 
 #include <algorithm>
 #include <chrono>
@@ -31,11 +38,14 @@ namespace detail {
 /// A field seen from a frame whose origin is at `origin` (world m): queries p + origin.
 /// Forwards the Hessian overload only when the field has one, so the cost's choice between
 /// the exact and the finite-difference Hessian is the field's, as without the shift.
+/// A time-aware field is forwarded as time-aware (with its Hessian overload only when it has
+/// one, and its lower bound); the static overloads exist only when the field has them.
 template <typename Field>
 struct LocalFrameField {
   const Field& field;
   Eigen::Vector3d origin;
 
+  template <typename F = Field, std::enable_if_t<is_distance_field_v<F, double>, int> = 0>
   double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
     return field_distance<double>(field, Eigen::Vector3d(p + origin), gradient);
   }
@@ -43,6 +53,20 @@ struct LocalFrameField {
   double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* gradient,
                     Eigen::Matrix3d* hessian) const {
     return field_distance_hessian<double>(field, Eigen::Vector3d(p + origin), gradient, hessian);
+  }
+  template <typename F = Field, std::enable_if_t<is_time_aware_field_v<F, double>, int> = 0>
+  double operator()(const Eigen::Vector3d& p, double t, Eigen::Vector3d* gradient) const {
+    return field_distance_at<double>(field, Eigen::Vector3d(p + origin), t, gradient);
+  }
+  template <typename F = Field, std::enable_if_t<has_time_hessian_v<F, double>, int> = 0>
+  double operator()(const Eigen::Vector3d& p, double t, Eigen::Vector3d* gradient,
+                    Eigen::Matrix3d* hessian) const {
+    return field_distance_hessian_at<double>(field, Eigen::Vector3d(p + origin), t, gradient,
+                                             hessian);
+  }
+  template <typename F = Field, std::enable_if_t<is_time_aware_field_v<F, double>, int> = 0>
+  double lower_bound(const Eigen::Vector3d& p, double t0, double t1) const {
+    return field_lower_bound<double>(field, Eigen::Vector3d(p + origin), t0, t1);
   }
 };
 }  // namespace detail
@@ -66,6 +90,12 @@ struct PlanResult {
   std::vector<Eigen::Vector3d> key_waypoints;
   std::vector<Eigen::Vector3d> extended_points;
   Eigen::Vector3d local_goal = Eigen::Vector3d::Zero();  ///< goal of this plan (m)
+  /// s, the field's time of trajectory time 0: trajectory.position(t) is where the drone is
+  /// at field time start_time + t (docs/moving_obstacles.md). 0 for static fields by default.
+  double start_time = 0.0;
+  /// Time-aware fields: A* found no path with the conservative arrival windows and the plan
+  /// used the optimistic ones (docs/moving_obstacles.md, section 5).
+  bool optimistic_window = false;
   bool goal_moved = false;     ///< the local goal was in an obstacle and was moved
   bool stops_at_goal = false;  ///< the final goal is within the horizon: v = a = 0 at the end
   int solver_iterations = 0;   ///< L-BFGS iterations, summed over retries
@@ -141,6 +171,7 @@ class Planner {
                              p.time_stretch,
                              p.limit_tolerance,
                              p.check_step,
+                             p.arrival_slack,
                              p.weights.smoothness,
                              p.weights.collision,
                              p.weights.feasibility,
@@ -167,6 +198,7 @@ class Planner {
       return "need collision_weight_raise >= 1 and time_stretch > 1";
     if (!(p.limit_tolerance >= 0) || !(p.check_step > 0))
       return "need limit_tolerance >= 0 and check_step > 0";
+    if (!(p.arrival_slack >= 0)) return "arrival_slack must be >= 0 s";
     if (p.astar_max_nodes == 0) return "astar_max_nodes must be > 0";
     if (!p.solver.valid()) return "solver (LbfgsParameters) out of range";
     if (p.weights.smoothness < 0 || p.weights.collision < 0 || p.weights.feasibility < 0 ||
@@ -184,12 +216,16 @@ class Planner {
 
   /// Plans from `start` towards `goal` (m, world frame). A goal beyond `horizon` is replaced
   /// by the local goal at the horizon along start->goal; a local goal inside an obstacle is
-  /// moved to the nearest free lattice node by the A*.
+  /// moved to the nearest free lattice node by the A*. start_time (s, the field's clock) is
+  /// the time of `start`; a static field ignores it (non_finite_input if NaN/inf with a
+  /// time-aware field).
   template <typename Field>
-  PlanResult plan(const Field& field, const State<double>& start, const Eigen::Vector3d& goal) {
-    UNDERSTORY_REQUIRE_DISTANCE_FIELD(Field, double);
+  PlanResult plan(const Field& field, const State<double>& start, const Eigen::Vector3d& goal,
+                  double start_time = 0.0) {
+    UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, double);
     const auto t_begin = Clock::now();
     PlanResult r;
+    r.start_time = start_time;
     auto finish = [&](Status status, std::string message) -> PlanResult& {
       r.status = status;
       r.message = std::move(message);
@@ -203,8 +239,12 @@ class Planner {
     if (!start.position.allFinite() || !start.velocity.allFinite() ||
         !start.acceleration.allFinite() || !goal.allFinite())
       return finish(Status::non_finite_input, "the start state or the goal contains NaN or inf");
+    if constexpr (is_time_aware_field_v<Field, double>) {
+      if (!std::isfinite(start_time))
+        return finish(Status::non_finite_input, "start_time is NaN or inf");
+    }
 
-    const double d_start = field(start.position, nullptr);
+    const double d_start = field_distance_at<double>(field, start.position, start_time);
     if (!std::isfinite(d_start))
       return finish(Status::field_non_finite, "the distance field is not finite at the start");
     if (d_start < params_.drone_radius)
@@ -229,7 +269,25 @@ class Planner {
     box_max.z() = std::max(std::min(box_max.z(), params_.box_max_z),
                            std::max(start.position.z(), r.local_goal.z()));
     const AStarResult<double>& search =
-        astar_.search(field, start.position, r.local_goal, box_min, box_max);
+        astar_.search(field, start.position, r.local_goal, box_min, box_max, start_time);
+    ArrivalWindowParams<double> window = astar_.params().window;
+    if constexpr (is_time_aware_field_v<Field, double>) {
+      if (search.status == Status::no_path) {
+        // The conservative windows can wall the drone in (a long window sweeps the box across
+        // the whole corridor): search again with the optimistic one, the drone at v_max all
+        // the way (v_slow = v_fast, no slack). The back end and the post-check still use the
+        // exact times (docs/moving_obstacles.md, section 5).
+        const AStarParams<double> conservative = astar_.params();
+        AStarParams<double> optimistic = conservative;
+        optimistic.window.v_slow = optimistic.window.v_fast;
+        optimistic.window.slack = 0.0;
+        window = optimistic.window;
+        astar_.set_params(optimistic);
+        astar_.search(field, start.position, r.local_goal, box_min, box_max, start_time);
+        astar_.set_params(conservative);
+        r.optimistic_window = true;
+      }
+    }
     r.timings.astar_ms = ms_since(t_stage);
     if (search.status != Status::success)
       return finish(search.status, std::string("A* failed: ") + to_string(search.status) + " (" +
@@ -243,8 +301,14 @@ class Planner {
 
     // ---- front end: key waypoints, extension, initial fit ----
     t_stage = Clock::now();
-    const Status pruned = key_waypoints(field, r.astar_path, params_.collision_distance,
-                                        params_.resolution * 0.5, r.key_waypoints);
+    Status pruned;
+    if constexpr (is_time_aware_field_v<Field, double>) {
+      pruned = key_waypoints(field, r.astar_path, params_.collision_distance,
+                             params_.resolution * 0.5, r.key_waypoints, window, start_time);
+    } else {
+      pruned = key_waypoints(field, r.astar_path, params_.collision_distance,
+                             params_.resolution * 0.5, r.key_waypoints);
+    }
     if (pruned != Status::success)
       return finish(pruned, std::string("key waypoints failed: ") + to_string(pruned));
     InitialTrajectoryParams init;
@@ -255,6 +319,7 @@ class Planner {
     init.extension.d_full = params_.full_reduction_distance;
     init.extension.alpha = params_.alpha;
     init.extension.fixed_step = fixed_step_extension_;
+    init.extension.start_time = start_time;
     init.min_dt = params_.dt * params_.min_dt_fraction;
     init.dt_shrink = params_.dt_shrink;
     init.a_max = params_.a_max;
@@ -268,6 +333,8 @@ class Planner {
 
     // ---- back end with post-check and retries ----
     CostParams<double> cost_params = cost_params_from(params_);
+    cost_params.start_time = start_time;
+    (void)window;
     UniformBSpline<double, 3> candidate = std::move(initial.spline);
     Status last_failure = Status::optimization_failed;
     std::string last_message;
@@ -280,7 +347,7 @@ class Planner {
         return finish(Status::optimization_failed,
                       std::string("L-BFGS gave no usable result: ") + to_string(r.solver_status));
       t_stage = Clock::now();
-      const Check check = post_check(field, candidate, start);
+      const Check check = post_check(field, candidate, start, start_time);
       r.timings.check_ms += ms_since(t_stage);
       r.min_clearance = check.min_clearance;
       r.max_speed = check.max_speed;
@@ -357,6 +424,9 @@ class Planner {
     a.clearance = p.collision_distance;
     a.min_clearance = p.drone_radius;
     a.max_nodes = p.astar_max_nodes;
+    a.window.v_fast = p.v_max;
+    a.window.v_slow = std::min(0.5 * (p.s_min + p.s_max), p.v_max);
+    a.window.slack = p.arrival_slack;
     return a;
   }
 
@@ -425,9 +495,13 @@ class Planner {
     double min_clearance = 0.0, max_speed = 0.0, max_acceleration = 0.0;
   };
 
+  // Time-aware fields: the sample at t certifies its neighbourhood [t - h/2, t + h/2] with
+  // the lower bound over that time interval at p(t): for t' there, d(p(t'), t') >=
+  // d(p(t), t') - |p(t') - p(t)| >= lower_bound(p(t), t - h/2, t + h/2) - margin.
+  // min_clearance reports d(p(t), start_time + t) itself.
   template <typename Field>
   Check post_check(const Field& field, const UniformBSpline<double, 3>& spline,
-                   const State<double>& start) const {
+                   const State<double>& start, double start_time) const {
     Check c;
     c.min_clearance = std::numeric_limits<double>::infinity();
     // |a(t)| is the norm of a piecewise-linear function, convex on each segment: its maximum
@@ -444,14 +518,25 @@ class Planner {
     double certified = std::numeric_limits<double>::infinity();
     for (int k = 0; k <= samples; ++k) {
       const double t = h * k;
-      const double d = field(spline.position(t), nullptr);
+      double d, d_bound;
+      if constexpr (is_time_aware_field_v<Field, double>) {
+        const Eigen::Vector3d p = spline.position(t);
+        const double t_field = start_time + t;
+        d = field_distance_at<double>(field, p, t_field);
+        d_bound = field_lower_bound<double>(field, p, t_field - 0.5 * h, t_field + 0.5 * h);
+        if (!std::isfinite(d_bound)) d = d_bound;
+      } else {
+        (void)start_time;
+        d = field(spline.position(t), nullptr);
+        d_bound = d;
+      }
       if (!std::isfinite(d)) {
         c.non_finite = true;
         return c;
       }
       const double speed = spline.velocity(t).norm();
       c.min_clearance = std::min(c.min_clearance, d);
-      certified = std::min(certified, d - 0.5 * h * (speed + h * c.max_acceleration));
+      certified = std::min(certified, d_bound - 0.5 * h * (speed + h * c.max_acceleration));
       c.max_speed = std::max(c.max_speed, speed);
     }
     c.collision_free = certified >= params_.drone_radius;

@@ -21,9 +21,13 @@ template <typename Scalar = double>
 struct ArrivalWindowParams {
   /// m/s, the fastest the drone flies; the planner sets its v_max.
   Scalar v_fast = Scalar(2.0);
-  /// m/s, the slowest average speed assumed along the front-end path; the planner sets
-  /// S_min (paper Table 1: 0.8 m/s), the goal extension's slowest step speed.
-  Scalar v_slow = Scalar(0.8);
+  /// m/s, the slowest average speed assumed along the front-end path. The planner sets
+  /// (S_min + S_max) / 2 = 1.4 m/s at the defaults: the goal extension steps at S_max beyond
+  /// l_reduce and at no less than S_min near trunks, and the paths are mostly in the open.
+  /// S_min itself (0.8 m/s, a guarantee for the extension's speeds) walls the drone in too
+  /// often: 15 of 94 random crossings found no path against 1 of 94 at 1.4 m/s
+  /// (docs/moving_obstacles.md, section 5).
+  Scalar v_slow = Scalar(1.4);
   /// s added to t_late: the start-up from rest (v0 = 0 to S_min at a_max = 2 m/s^2 loses
   /// 0.2 s) and the optimiser's local slow-downs near obstacles (J_e pulls towards v_thr);
   /// measured against blocking in docs/moving_obstacles.md.

@@ -4,6 +4,17 @@
 // the caller's distance field gives d >= clearance there (one world model: no occupancy grid).
 // The rules for a start inside the clearance, a goal in an obstacle or outside the box, and the
 // tie-breaking are derived in docs/frontend.md.
+//
+// Time-aware fields (docs/moving_obstacles.md): a node reached along a lattice path of length g
+// is free iff field_lower_bound(p, t_early, t_late) >= clearance over its arrival window
+// (search/arrival_window.hpp) widened by one lattice step, t_early = start_time + r / v_fast
+// (r = |p - start|), t_late = start_time + g / v_slow + slack. The freeness is decided once, at
+// the node's first touch; a later, shorter path only shrinks its window, so the decision stays
+// conservative. The Lipschitz inference stays valid: a queried node's bound covers (one step
+// widening) the window of every neighbour first reached from it, and the bound is 1-Lipschitz
+// in p for that fixed window; inferred nodes do not pass their bound on (their window is not
+// covered by the queried one), and neither does the start (d(start) is at one instant). Static
+// fields: exactly the code and the result as before.
 
 #include <algorithm>
 #include <cmath>
@@ -15,6 +26,7 @@
 #include "understory/core/status.hpp"
 #include "understory/core/types.hpp"
 #include "understory/field/distance_field.hpp"
+#include "understory/search/arrival_window.hpp"
 
 namespace understory {
 
@@ -56,6 +68,9 @@ struct AStarParams {
   /// Largest lattice (node count of the box) accepted; larger boxes are invalid_parameters.
   /// The default, 2^22 nodes, is a 16 m x 16 m x 16 m box at 0.1 m and about 100 MB of buffers.
   std::size_t max_box_nodes = std::size_t(1) << 22;
+  /// Time-aware fields only: the speeds and slack of the arrival windows (the planner sets
+  /// v_fast = v_max, v_slow = S_min).
+  ArrivalWindowParams<Scalar> window;
 };
 
 template <typename Scalar = double>
@@ -107,16 +122,24 @@ class AStar {
   /// valid until the next call. Buffers (node table, heap, path) are kept between calls, so once
   /// they have grown to the largest box and path seen (or to reserve()), a search does not
   /// allocate.
+  /// start_time (s, the field's clock) is when the drone is at `start`; only time-aware fields
+  /// read it (non_finite_input if NaN/inf, and the window is checked, for them).
   template <typename Field>
   const AStarResult<Scalar>& search(const Field& field, const Vector3<Scalar>& start,
                                     const Vector3<Scalar>& goal, const Vector3<Scalar>& box_min,
-                                    const Vector3<Scalar>& box_max) {
-    UNDERSTORY_REQUIRE_DISTANCE_FIELD(Field, Scalar);
+                                    const Vector3<Scalar>& box_max, Scalar start_time = Scalar(0)) {
+    UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, Scalar);
     reset_result();
     const Status setup = prepare(start, goal, box_min, box_max);
     if (setup != Status::success) return fail(setup);
+    if constexpr (is_time_aware_field_v<Field, Scalar>) {
+      if (!std::isfinite(start_time)) return fail(Status::non_finite_input);
+      const Status window = check_arrival_window(params_.window);
+      if (window != Status::success) return fail(window);
+      start_time_ = start_time;
+    }
 
-    const Scalar d_start = field_distance<Scalar>(field, start);
+    const Scalar d_start = field_distance_at<Scalar>(field, start, start_time);
     if (!std::isfinite(d_start)) return fail(Status::field_non_finite);
     result_.start_distance = d_start;
     if (d_start < params_.min_clearance) return fail(Status::start_in_collision);
@@ -125,6 +148,7 @@ class AStar {
     {
       Node& s = touch(start_idx_);
       s.flags = kKnown | kFree;
+      if constexpr (is_time_aware_field_v<Field, Scalar>) s.flags |= kInferred;
       s.d_lower = lower_float(d_start);
     }
 
@@ -142,6 +166,18 @@ class AStar {
       result_.reached_goal = position(goal_idx);
     }
     goal_i_ = coords(goal_idx);
+    if constexpr (is_time_aware_field_v<Field, Scalar>) {
+      // The goal selection judged nodes on straight-line windows (g = r): forget them, so the
+      // search judges each node on the window of the path that reaches it. The goal's own
+      // decision is kept (docs/moving_obstacles.md: it assumes a straight approach).
+      next_stamp();
+      Node& s = touch(start_idx_);
+      s.flags = kKnown | kFree | kInferred;
+      s.d_lower = lower_float(d_start);
+      Node& gnode = touch(goal_idx);
+      gnode.flags = kKnown | kFree | kInferred;
+      gnode.d_lower = -std::numeric_limits<float>::infinity();
+    }
 
     status = run(field, goal_idx);
     if (status != Status::success) return fail(status);
@@ -154,10 +190,11 @@ class AStar {
   using Index = std::int64_t;
   using Coords = Eigen::Matrix<Index, 3, 1>;
 
-  static constexpr std::uint8_t kKnown = 1;   // freeness evaluated this search
-  static constexpr std::uint8_t kFree = 2;    // d >= the applicable clearance
-  static constexpr std::uint8_t kOpen = 4;    // g and parent are valid
-  static constexpr std::uint8_t kClosed = 8;  // expanded
+  static constexpr std::uint8_t kKnown = 1;      // freeness evaluated this search
+  static constexpr std::uint8_t kFree = 2;       // d >= the applicable clearance
+  static constexpr std::uint8_t kOpen = 4;       // g and parent are valid
+  static constexpr std::uint8_t kClosed = 8;     // expanded
+  static constexpr std::uint8_t kInferred = 16;  // time-aware: d_lower must not be passed on
 
   // Per-node record, valid only when stamp == stamp_: bumping stamp_ clears the whole table in
   // O(1), so a search costs what it touches, not the box volume.
@@ -266,10 +303,7 @@ class AStar {
       linear_offsets_[k] = (offsets_[k][2] * size_[1] + offsets_[k][1]) * size_[0] + offsets_[k][0];
     const std::size_t total = std::size_t(size_.prod());
     if (nodes_.size() < total) nodes_.resize(total);
-    if (++stamp_ == 0) {  // wrapped after 2^32 searches: clear for real once
-      for (Node& n : nodes_) n.stamp = 0;
-      stamp_ = 1;
-    }
+    next_stamp();
 
     result_.reached_goal = goal;
     if ((goal.array() < box_min.array()).any() || (goal.array() > box_max.array()).any()) {
@@ -286,6 +320,13 @@ class AStar {
       result_.goal_clipped = true;
     }
     return Status::success;
+  }
+
+  void next_stamp() {
+    if (++stamp_ == 0) {  // wrapped after 2^32 searches: clear for real once
+      for (Node& n : nodes_) n.stamp = 0;
+      stamp_ = 1;
+    }
   }
 
   Index linear(const Coords& c) const { return (c[2] * size_[1] + c[1]) * size_[0] + c[0]; }
@@ -325,11 +366,23 @@ class AStar {
   }
 
   // The free set, one rule for goal and search: d >= clearance, or, inside the escape ball,
-  // d >= escape_clearance_ (= d(start) when the start is inside the clearance).
+  // d >= escape_clearance_ (= d(start) when the start is inside the clearance). For a
+  // time-aware field d is the lower bound over the arrival window for a path of length
+  // path_length (m; < 0: unknown, the straight line r), widened by one diagonal step.
   template <typename Field>
   bool point_is_free(const Field& field, const Vector3<Scalar>& p, Status& status,
-                     Scalar* distance = nullptr) const {
-    const Scalar d = field_distance<Scalar>(field, p);
+                     Scalar* distance = nullptr, Scalar path_length = Scalar(-1)) const {
+    Scalar d;
+    if constexpr (is_time_aware_field_v<Field, Scalar>) {
+      const Scalar r = (p - start_).norm();
+      const TimeInterval<Scalar> w =
+          arrival_window(params_.window, start_time_, r, path_length < Scalar(0) ? r : path_length,
+                         params_.resolution * std::sqrt(Scalar(3)));
+      d = field_lower_bound<Scalar>(field, p, w.begin, w.end);
+    } else {
+      (void)path_length;
+      d = field_distance<Scalar>(field, p);
+    }
     if (distance) *distance = d;
     if (!std::isfinite(d)) {
       status = Status::field_non_finite;
@@ -342,16 +395,19 @@ class AStar {
 
   // Freeness of node idx, cached. `bound` is a lower bound of d at the node inferred from a
   // neighbour (or -inf): when it already clears the clearance the field is not queried.
+  // path_length: g of the path reaching the node (time-aware fields; < 0 unknown).
   template <typename Field>
   bool is_free(const Field& field, Index idx, Status& status,
-               Scalar bound = -std::numeric_limits<Scalar>::infinity()) {
+               Scalar bound = -std::numeric_limits<Scalar>::infinity(),
+               Scalar path_length = Scalar(-1)) {
     Node& n = touch(idx);
     if (!(n.flags & kKnown)) {
       n.flags |= kKnown;
       Scalar d = bound;
       if (bound >= params_.clearance) {
         n.flags |= kFree;
-      } else if (point_is_free(field, position(idx), status, &d)) {
+        if constexpr (is_time_aware_field_v<Field, Scalar>) n.flags |= kInferred;
+      } else if (point_is_free(field, position(idx), status, &d, path_length)) {
         n.flags |= kFree;
       }
       n.d_lower = lower_float(d);
@@ -450,14 +506,17 @@ class AStar {
         const Index nidx = top.idx + linear_offsets_[k];
         Node& m = touch(nidx);
         if (m.flags & kClosed) continue;
-        const Scalar bound = params_.lipschitz > Scalar(0)
-                                 ? d_lower - params_.lipschitz * res * step_cells_[k]
-                                 : -std::numeric_limits<Scalar>::infinity();
-        if (!is_free(field, nidx, status, bound)) {
+        Scalar bound = params_.lipschitz > Scalar(0)
+                           ? d_lower - params_.lipschitz * res * step_cells_[k]
+                           : -std::numeric_limits<Scalar>::infinity();
+        if constexpr (is_time_aware_field_v<Field, Scalar>) {
+          if (n.flags & kInferred) bound = -std::numeric_limits<Scalar>::infinity();
+        }
+        const Scalar ng = g + res * step_cells_[k];
+        if (!is_free(field, nidx, status, bound, ng)) {
           if (status != Status::success) return status;
           continue;
         }
-        const Scalar ng = g + res * step_cells_[k];
         if (!(m.flags & kOpen) || ng < m.g) {
           m.flags |= kOpen;
           m.g = ng;
@@ -499,6 +558,7 @@ class AStar {
   Index start_idx_ = 0;
   Vector3<Scalar> start_ = Vector3<Scalar>::Zero();
   Scalar escape_clearance_ = Scalar(0);
+  Scalar start_time_ = Scalar(0);  // s, time-aware fields only
 };
 
 }  // namespace understory

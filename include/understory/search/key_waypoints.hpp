@@ -49,34 +49,53 @@ bool segment_is_free(const Field& field, const Vector3<Scalar>& a, const Vector3
   }
 }
 
-/// Time-aware segment test: samples at most sample_step (m) apart, a and b included; the
-/// sample at arc length s from a is free iff field_lower_bound over
+/// Time-aware segment test, the static test's rule on lower bounds: the sample p at arc
+/// length s from a is free iff b_p = field_lower_bound over its arrival window
 /// arrival_window(window, start_time, |p - origin|, path_length_at_a + s) is >= clearance.
-/// Dense: the Lipschitz skip of the static test would need each sample's bound to cover the
-/// later windows of the samples it skips. Sets status to field_non_finite on NaN/inf.
+/// The Lipschitz skip needs a bound that covers the later windows of the points it skips:
+/// with s0 = (b_p - clearance) / lipschitz, every point within s0 ahead has its window inside
+/// p's window widened by s0, so with b+ = the bound over that widened window, the next sample
+/// is max(sample_step, (b+ - clearance) / lipschitz) ahead (<= s0, and every skipped point
+/// clears b+ - lipschitz * skip >= clearance). A static field behind DynamicField has b+ = b_p
+/// = d(p): the very samples, and answer, of the static test. Sets status to field_non_finite
+/// on NaN/inf.
 template <typename Scalar, typename Field>
 bool segment_is_free(const Field& field, const Vector3<Scalar>& a, const Vector3<Scalar>& b,
                      Scalar clearance, Scalar sample_step, Status& status,
                      const ArrivalWindowParams<Scalar>& window, Scalar start_time,
-                     const Vector3<Scalar>& origin, Scalar path_length_at_a) {
+                     const Vector3<Scalar>& origin, Scalar path_length_at_a,
+                     Scalar lipschitz = Scalar(1)) {
   UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, Scalar);
   const Vector3<Scalar> ab = b - a;
   const Scalar length = ab.norm();
-  const Scalar count = std::ceil(length / sample_step);
-  const long samples = count > Scalar(0) ? static_cast<long>(count) : 0;
-  for (long k = 0; k <= samples; ++k) {
-    const Scalar s = samples > 0 ? length * Scalar(k) / Scalar(samples) : Scalar(0);
+  Scalar s = Scalar(0);  // m, arc length of the current sample from a
+  while (true) {
     const Vector3<Scalar> p = length > Scalar(0) ? Vector3<Scalar>(a + (s / length) * ab) : a;
-    const TimeInterval<Scalar> w =
-        arrival_window(window, start_time, (p - origin).norm(), path_length_at_a + s);
+    const Scalar r = (p - origin).norm();
+    const TimeInterval<Scalar> w = arrival_window(window, start_time, r, path_length_at_a + s);
     const Scalar d = field_lower_bound<Scalar>(field, p, w.begin, w.end);
     if (!std::isfinite(d)) {
       status = Status::field_non_finite;
       return false;
     }
     if (d < clearance) return false;
+    if (s >= length) return true;
+    Scalar skip = sample_step;
+    if (lipschitz > Scalar(0)) {
+      const Scalar s0 = (d - clearance) / lipschitz;
+      if (s0 > sample_step) {
+        const TimeInterval<Scalar> wide =
+            arrival_window(window, start_time, r, path_length_at_a + s, s0);
+        const Scalar d_wide = field_lower_bound<Scalar>(field, p, wide.begin, wide.end);
+        if (!std::isfinite(d_wide)) {
+          status = Status::field_non_finite;
+          return false;
+        }
+        skip = std::max(skip, std::min(s0, (d_wide - clearance) / lipschitz));
+      }
+    }
+    s = std::min(s + skip, length);
   }
-  return true;
 }
 
 /// Line-of-sight pruning of `path` into `waypoints` (cleared first; its capacity is reused).
@@ -143,7 +162,9 @@ Status key_waypoints(const Field& field, const std::vector<Vector3<Scalar>>& pat
     if (!std::isfinite(clearance) || !std::isfinite(sample_step) || !std::isfinite(start_time))
       return Status::non_finite_input;
     if (const Status w = check_arrival_window(window); w != Status::success) return w;
-    if (path.empty() || !(sample_step > Scalar(0))) return Status::invalid_parameters;
+    if (!std::isfinite(lipschitz)) return Status::non_finite_input;
+    if (path.empty() || !(sample_step > Scalar(0)) || lipschitz < Scalar(0))
+      return Status::invalid_parameters;
     for (const Vector3<Scalar>& p : path)
       if (!p.allFinite()) return Status::non_finite_input;
 
@@ -152,8 +173,9 @@ Status key_waypoints(const Field& field, const std::vector<Vector3<Scalar>>& pat
     std::size_t anchor = 0;
     Scalar anchor_length = Scalar(0);  // m, pruned-polyline length from path.front()
     for (std::size_t i = 1; i + 1 < path.size(); ++i) {
-      const bool free = segment_is_free(field, path[anchor], path[i + 1], clearance, sample_step,
-                                        status, window, start_time, path.front(), anchor_length);
+      const bool free =
+          segment_is_free(field, path[anchor], path[i + 1], clearance, sample_step, status, window,
+                          start_time, path.front(), anchor_length, lipschitz);
       if (status != Status::success) {
         waypoints.clear();
         return status;
