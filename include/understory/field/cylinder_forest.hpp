@@ -61,15 +61,16 @@ Scalar cylinder_signed_distance(const Trunk<Scalar>& trunk, const Vector3<Scalar
   if (!gradient && !hessian) return d;
 
   const bool on_axis = !(rho > Scalar(0));
-  const Scalar nx = on_axis ? Scalar(1) : dx / rho;
-  const Scalar ny = on_axis ? Scalar(0) : dy / rho;
+  const Scalar inv_rho = on_axis ? Scalar(0) : Scalar(1) / rho;
+  const Scalar nx = on_axis ? Scalar(1) : dx * inv_rho;
+  const Scalar ny = on_axis ? Scalar(0) : dy * inv_rho;
   const Vector3<Scalar> e_r(nx, ny, Scalar(0));
   const Vector3<Scalar> e_a(Scalar(0), Scalar(0), axial_sign);
   Matrix3<Scalar> h_r = Matrix3<Scalar>::Zero();
   if (hessian && !on_axis && piece != Piece::axial) {
-    h_r(0, 0) = (Scalar(1) - nx * nx) / rho;
-    h_r(0, 1) = h_r(1, 0) = -nx * ny / rho;
-    h_r(1, 1) = (Scalar(1) - ny * ny) / rho;
+    h_r(0, 0) = (Scalar(1) - nx * nx) * inv_rho;
+    h_r(0, 1) = h_r(1, 0) = -nx * ny * inv_rho;
+    h_r(1, 1) = (Scalar(1) - ny * ny) * inv_rho;
   }
   Vector3<Scalar> g;
   switch (piece) {
@@ -297,19 +298,27 @@ class CylinderForest {
         }
     }
     // Each cell's list in increasing gap, so a query inside the cell stops at the first
-    // entry whose gap reaches the best distance (scan_cell).
-    std::vector<std::pair<CellEntry, std::uint32_t>> sorted;
+    // entry whose gap reaches the best distance (scan_cell). Scratch sized once for the
+    // longest list.
+    std::uint32_t longest = 0;
+    for (std::size_t c = 0; c < cells; ++c)
+      longest = std::max(longest, cell_start_[c + 1] - cell_start_[c]);
+    std::vector<std::uint32_t> order(longest);
+    std::vector<CellEntry> entries(longest);
+    std::vector<std::uint32_t> indices(longest);
     for (std::size_t c = 0; c < cells; ++c) {
-      const std::uint32_t b = cell_start_[c], e = cell_start_[c + 1];
-      sorted.clear();
-      for (std::uint32_t k = b; k < e; ++k)
-        sorted.emplace_back(cell_trunks_[k], cell_trunk_index_[k]);
-      std::stable_sort(sorted.begin(), sorted.end(),
-                       [](const auto& l, const auto& r) { return l.first.gap < r.first.gap; });
-      for (std::uint32_t k = b; k < e; ++k) {
-        cell_trunks_[k] = sorted[k - b].first;
-        cell_trunk_index_[k] = sorted[k - b].second;
+      const std::uint32_t b = cell_start_[c], count = cell_start_[c + 1] - b;
+      if (count < 2) continue;
+      for (std::uint32_t k = 0; k < count; ++k) order[k] = k;
+      std::sort(order.begin(), order.begin() + count, [&](std::uint32_t l, std::uint32_t r) {
+        return cell_trunks_[b + l].gap < cell_trunks_[b + r].gap;
+      });
+      for (std::uint32_t k = 0; k < count; ++k) {
+        entries[k] = cell_trunks_[b + order[k]];
+        indices[k] = cell_trunk_index_[b + order[k]];
       }
+      std::copy(entries.begin(), entries.begin() + count, cell_trunks_.begin() + b);
+      std::copy(indices.begin(), indices.begin() + count, cell_trunk_index_.begin() + b);
     }
   }
 
