@@ -5,6 +5,10 @@
 //   bench_moving [--seeds N] [--jobs J] [--csv FILE] [--md FILE] [--world open|sparse]
 //                [--modes baseline,predictive]
 //
+// Modes: baseline (every hit into the static map, the paper's planner) and predictive (cube hits
+// tracked, the planner given a DynamicField from the simulation time), FlightParams::
+// moving_obstacle_mode.
+//
 // Writes one CSV row per flight and a Markdown table (docs/reproduction.md, "Moving obstacles
 // (issue 9)"). Progress goes to stderr, the wall time at the end. Deterministic for given
 // seeds except the planning times, which are wall-clock.
@@ -34,7 +38,8 @@ struct Mode {
   const char* name;
   MovingObstacleMode mode;
 };
-const Mode kAllModes[] = {{"baseline", MovingObstacleMode::baseline}};
+const Mode kAllModes[] = {{"baseline", MovingObstacleMode::baseline},
+                          {"predictive", MovingObstacleMode::predictive}};
 
 const double kObstacleSpeeds[] = {0.5, 1.0, 1.5, 2.0};
 const double kSMax[] = {1.0, 2.0, 3.0};
@@ -190,7 +195,7 @@ int main(int argc, char** argv) {
          "reached_goal,"
          "crashed,crashed_into_moving,collision_free,min_trunk_clearance_m,min_cube_clearance_m,"
          "min_cube_clearance_time_s,flight_time_s,length_m,first_cube_seen_s,frames_seeing_cube,"
-         "cube_hits,replans,replan_median_ms,plan_failures,committed_conflicts\n";
+         "cube_hits,replans,tracked_replans,replan_median_ms,plan_failures,committed_conflicts\n";
   for (const auto& row : rows) {
     const auto& r = row.r;
     int failures = 0;
@@ -204,7 +209,7 @@ int main(int argc, char** argv) {
         << r.metrics.min_clearance_m << ',' << r.min_moving_clearance_m << ','
         << r.min_moving_clearance_time_s << ',' << r.metrics.flight_time_s << ','
         << r.metrics.length_m << ',' << r.first_moving_seen_s << ',' << r.frames_seeing_moving
-        << ',' << r.moving_hits << ',' << r.metrics.replan_count << ','
+        << ',' << r.moving_hits << ',' << r.metrics.replan_count << ',' << r.tracked_replans << ','
         << r.metrics.replan_time_median_ms << ',' << failures << ',' << r.committed_conflicts
         << '\n';
   }

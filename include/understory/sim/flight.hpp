@@ -18,6 +18,12 @@
 // FlightParams::moving_obstacle_mode says what the planner gets:
 //   baseline   every hit goes into the VoxelEsdf, as in the paper's static-map planner (the map
 //              never clears a voxel, so a moving box leaves a trail of occupied voxels);
+//   predictive hits labelled with a box (the camera's label, a simplification: perfect
+//              segmentation and data association) stay out of the map; per frame their
+//              centroid updates that box's ConstantVelocityFilter, and each replan plans in
+//              DynamicField(map, {track predictions}) from start_time = the simulation time.
+//              Tracks not updated for track_timeout_s are dropped; the size of a tracked box
+//              is a prior (tracked_half_extents), not estimated from the hits.
 // Without moving boxes the flight is the same, bit for bit, as the overload without them.
 
 #include <algorithm>
@@ -29,6 +35,7 @@
 
 #include "understory/bspline/uniform_bspline.hpp"
 #include "understory/field/cylinder_forest.hpp"
+#include "understory/field/moving_obstacles.hpp"
 #include "understory/field/voxel_esdf.hpp"
 #include "understory/planner/planner.hpp"
 #include "understory/sim/depth_sensor.hpp"
@@ -40,7 +47,8 @@ namespace understory {
 
 /// What the flight loop does with camera hits on moving obstacles (file comment).
 enum class MovingObstacleMode {
-  baseline,  ///< all hits into the static map (the paper's planner)
+  baseline,    ///< all hits into the static map (the paper's planner)
+  predictive,  ///< labelled hits tracked, the planner given a time-aware DynamicField
 };
 
 struct FlightParams {
@@ -64,6 +72,24 @@ struct FlightParams {
   bool fixed_step_extension = false;  ///< ablation: no eta in the goal extension
   /// Moving obstacles only: how their hits reach the planner (file comment).
   MovingObstacleMode moving_obstacle_mode = MovingObstacleMode::baseline;
+  /// Predictive mode: the per-obstacle track (field/moving_obstacles.hpp defaults).
+  ConstantVelocityFilter<double>::Params track_filter;
+  /// Predictive mode: inflation of the predicted boxes (field/moving_obstacles.hpp defaults).
+  DynamicField<VoxelEsdf<double>, double>::Params dynamic_field;
+  /// Predictive mode: half extents given to every track (m): the paper's 0.5 m cube, known a
+  /// priori. The near-face centroid's bias is the DynamicField inflation's to cover.
+  Eigen::Vector3d tracked_half_extents = Eigen::Vector3d::Constant(0.25);
+  double track_timeout_s = 1.0;  ///< predictive: a track unseen this long is dropped (s)
+};
+
+/// One replan of a flight with moving obstacles (diagnostics for traces).
+struct ReplanRecord {
+  double time_s = 0.0;
+  Status status = Status::success;
+  int tracks = 0;  ///< predictive: predicted obstacles given to the planner
+  /// The first track's estimate at time_s (m, m/s); NaN without one.
+  Eigen::Vector3d track_position = Eigen::Vector3d::Constant(std::nan(""));
+  Eigen::Vector3d track_velocity = Eigen::Vector3d::Constant(std::nan(""));
 };
 
 struct FlightResult {
@@ -86,6 +112,8 @@ struct FlightResult {
   int frames_seeing_moving = 0;              ///< frames with at least one such hit
   /// Time of the first such frame (s); NaN if the camera never saw a moving box.
   double first_moving_seen_s = std::numeric_limits<double>::quiet_NaN();
+  int tracked_replans = 0;  ///< predictive: replans given at least one predicted obstacle
+  std::vector<ReplanRecord> replan_log;  ///< one per replan, only with moving boxes
 };
 
 /// The flight among trunks and moving boxes (true world). Bad boxes (MovingBox::valid() false)
@@ -194,6 +222,15 @@ inline FlightResult fly(const std::vector<Trunk<double>>& trunks,
   bool map_changed = false;
   std::vector<Eigen::Vector3d> hits;
   std::vector<int> labels;
+  const bool predictive =
+      !moving.empty() && params.moving_obstacle_mode == MovingObstacleMode::predictive;
+  // Predictive mode: one track per true box (the label is the data association).
+  std::vector<ConstantVelocityFilter<double>> tracks(
+      predictive ? moving.size() : 0, ConstantVelocityFilter<double>(params.track_filter));
+  std::vector<double> last_seen(tracks.size(), -std::numeric_limits<double>::infinity());
+  std::vector<Eigen::Vector3d> centroid_sum(tracks.size());
+  std::vector<int> centroid_count(tracks.size());
+  std::vector<MovingObstacle<double>> predicted;
   out.samples.push_back(FlightSample{0.0, true_state});
   const int steps = static_cast<int>(std::ceil(params.time_limit_s / params.sim_step_s));
   for (int step = 0; step < steps; ++step) {
@@ -220,11 +257,24 @@ inline FlightResult fly(const std::vector<Trunk<double>>& trunks,
         if (seen > 0 && out.frames_seeing_moving++ == 0) out.first_moving_seen_s = t;
       }
       Eigen::Vector3i voxel;
-      for (const auto& h : hits) {
+      std::fill(centroid_sum.begin(), centroid_sum.end(), Eigen::Vector3d::Zero());
+      std::fill(centroid_count.begin(), centroid_count.end(), 0);
+      for (std::size_t k = 0; k < hits.size(); ++k) {
+        const auto& h = hits[k];
+        if (predictive && labels[k] >= 0) {
+          centroid_sum[static_cast<std::size_t>(labels[k])] += h;
+          ++centroid_count[static_cast<std::size_t>(labels[k])];
+          continue;
+        }
         if (map.voxel_of(h, voxel) && !map.occupied(voxel)) {
           map.set_occupied(voxel);
           map_changed = true;
         }
+      }
+      for (std::size_t k = 0; k < tracks.size(); ++k) {
+        if (centroid_count[k] == 0) continue;
+        tracks[k].update(centroid_sum[k] / centroid_count[k], t);
+        last_seen[k] = t;
       }
     }
     if (params.planning_enabled && t + 1e-12 >= next_replan) {
@@ -245,9 +295,32 @@ inline FlightResult fly(const std::vector<Trunk<double>>& trunks,
         }
       }
       const State<double> from = reference_at(t);
-      const PlanResult r = planner.plan(map, from, goal);
+      predicted.clear();
+      for (std::size_t k = 0; k < tracks.size(); ++k) {
+        if (tracks[k].initialized() && t - last_seen[k] <= params.track_timeout_s)
+          predicted.push_back(tracks[k].obstacle(params.tracked_half_extents));
+      }
+      PlanResult r;
+      if (predicted.empty()) {
+        r = planner.plan(map, from, goal);
+      } else {
+        const DynamicField<VoxelEsdf<double>, double> field(map, predicted, params.dynamic_field);
+        r = planner.plan(field, from, goal, t);
+        ++out.tracked_replans;
+      }
       out.replan_times_ms.push_back(r.timings.total_ms);
       ++out.plan_statuses[r.status];
+      if (!moving.empty()) {
+        ReplanRecord record;
+        record.time_s = t;
+        record.status = r.status;
+        record.tracks = static_cast<int>(predicted.size());
+        if (!predicted.empty()) {
+          record.track_position = predicted.front().position_at(t);
+          record.track_velocity = predicted.front().velocity;
+        }
+        out.replan_log.push_back(record);
+      }
       if (r) {
         committed = r.trajectory;
         committed_since = t;
