@@ -189,3 +189,36 @@ TEST_CASE("planner: time-aware bad input gets a named status", "[planner][time]"
   const DynamicField<Open> nan_field(open, {nan_cube});
   CHECK(planner.plan(nan_field, start, Vec(6, 0, 1), 0.0).status == Status::field_non_finite);
 }
+
+TEST_CASE("planner: when the conservative windows wall the drone in, A* retries optimistically",
+          "[planner][time]") {
+  // A cube at rest on the route whose inflation grows at 0.3 m/s: over the conservative
+  // window at x = 3 (to ~3 s) it fills the whole A* box cross-section (|y| <= 1.5 m,
+  // z in [-0.5, 2.5]) with the clearance; over the optimistic one (to ~1.8 s) it leaves a gap
+  // at |y| > 1.3 m.
+  const Open open;
+  MovingObstacle<double> cube = cube_crossing(3.0, 0.0, 0.0);
+  DynamicField<Open>::Params growing;
+  growing.inflation = 0.0;
+  growing.uncertainty_growth = 0.3;
+  const DynamicField<Open> field(open, {cube}, growing);
+  Planner planner;
+  State<double> start;
+  start.position = Vec(0, 0, 1);
+  start.velocity = Vec(2.0, 0, 0);
+  const PlanResult r = planner.plan(field, start, Vec(6.0, 0.0, 1.0), 0.0);
+  INFO("status " << understory::to_string(r.status) << ": " << r.message);
+  CHECK(r.optimistic_window);
+  CHECK(r.status != Status::no_path);
+  if (r.status == Status::success) {
+    // Against the grown box the planner saw (the true box is smaller).
+    const double duration = r.trajectory.duration();
+    for (double t = 0.0; t <= duration; t += 0.002) {
+      const Vec half = cube.half_extents + Vec::Constant(0.3 * t);
+      REQUIRE(brute_box_distance(r.trajectory.position(t), cube.position, half) >=
+              planner.params().drone_radius);
+    }
+  }
+  // A static field never takes the retry.
+  CHECK_FALSE(planner.plan(open, start, Vec(6.0, 0.0, 1.0)).optimistic_window);
+}
