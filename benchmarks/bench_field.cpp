@@ -102,6 +102,16 @@ void BM_ForestQueryHessian(benchmark::State& state) {
 }
 BENCHMARK(BM_ForestQueryHessian);
 
+// Construction of a 100,000-trunk forest on 1 km^2 (hash grid with padded, sorted cell lists).
+void BM_ForestBuild(benchmark::State& state) {
+  const auto trunks = uniform_trunks(static_cast<int>(state.range(0)), 1000.0, 1);
+  for (auto _ : state) {
+    const CylinderForest<double> forest(trunks);
+    benchmark::DoNotOptimize(forest.cell_size());
+  }
+}
+BENCHMARK(BM_ForestBuild)->Arg(100000)->Unit(benchmark::kMillisecond);
+
 // The sim's local map: a 10 x 10 x 4.5 m window at 0.1 m (450,000 voxels) holding trunks
 // (dense stand, 0.1 trunk/m^2) voxelised as full columns, plus ground returns at z = 0.
 VoxelEsdf<double> forest_window() {
