@@ -214,3 +214,40 @@ TEST_CASE("the same moving-obstacle scenario flies the same flight", "[sim][movi
   CHECK(a.min_moving_clearance_m == b.min_moving_clearance_m);
   CHECK(a.moving_hits == b.moving_hits);
 }
+
+TEST_CASE("a predictive flight at 1 m/s obstacle, S_max 2 m/s avoids the cube", "[sim][moving]") {
+  FlightParams f = flight_params(2.0);
+  const CrossingScenario s = timed_scenario(short_scenario(1.0, 2.0, 1), f);
+  f.moving_obstacle_mode = understory::MovingObstacleMode::predictive;
+  const FlightResult r = fly_scenario(s, f);
+  INFO("first seen " << r.first_moving_seen_s << " s, tracked replans " << r.tracked_replans
+                     << ", min cube clearance " << r.min_moving_clearance_m << " m");
+  CHECK(r.status == understory::Status::success);
+  CHECK(r.frames_seeing_moving > 10);
+  CHECK(r.tracked_replans > 10);
+  CHECK_FALSE(r.crashed);
+  CHECK(r.min_moving_clearance_m >= f.metrics.drone_radius_m);
+  CHECK(r.metrics.success);
+  // The track converges while the whole cube is in view (0.6-1.5 s after it is first seen; the
+  // filter starts from a 3 m/s velocity sigma and takes about 0.6 s, 9 frames, to settle):
+  // velocity within 0.15 m/s, centre within the half extent (the centroid of the visible faces
+  // lies inside the cube, biased towards the camera). Later, when the cube reaches the edge of
+  // the view, the centroid of its visible part drifts and so does the estimate (in this flight
+  // to 0.76 m/s off after the drone has passed; docs/reproduction.md).
+  int converged_records = 0;
+  for (const auto& record : r.replan_log) {
+    if (record.tracks == 0 || record.time_s < r.first_moving_seen_s + 0.6 ||
+        record.time_s > r.first_moving_seen_s + 1.5)
+      continue;
+    ++converged_records;
+    INFO("replan at " << record.time_s << " s");
+    CHECK((record.track_velocity - s.cube.velocity).norm() < 0.15);
+    CHECK((record.track_position - s.cube.position_at(record.time_s)).norm() < 0.25);
+  }
+  CHECK(converged_records >= 8);
+  // Deterministic as the baseline.
+  const FlightResult again = fly_scenario(s, f);
+  REQUIRE(again.samples.size() == r.samples.size());
+  for (std::size_t k = 0; k < r.samples.size(); ++k)
+    REQUIRE(again.samples[k].state.position == r.samples[k].state.position);
+}
