@@ -205,10 +205,10 @@ class CylinderForest {
 
  private:
   static constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
-  // Grid shape, in units of the mean trunk spacing s = sqrt(area / N) (bench_field, measured
-  // in docs/fields.md): cells of edge s, lists reaching 0.75 s beyond each cell. For
-  // uniformly scattered trunks the nearest is then within the margin for ~97% of queries,
-  // which end after p's own cell; a cell lists ~7 trunks per s^2 of forest.
+  // Grid shape, in units of the mean trunk spacing s = sqrt(area / N) (chosen by measurement,
+  // docs/fields.md): cells of edge s, lists reaching 0.75 s beyond each cell. For uniformly
+  // scattered trunks the nearest is then usually within the margin and the query ends after
+  // p's own cell (1.2 cells read per query on average); ~7 listed copies per trunk.
   static constexpr double kCellPerSpacing = 1.0;
   static constexpr double kMarginPerSpacing = 0.75;
 
