@@ -96,6 +96,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     Eigen::Vector3d g;
     Matrix3<double> h;
     const double d = map(q, &g, &h);
+    if (q.array().isNaN().any()) {  // NaN in, NaN out (docs/fields.md)
+      UNDERSTORY_FUZZ_ASSERT(std::isnan(d) && g.array().isNaN().all() && h.array().isNaN().all(),
+                             "NaN query");
+      continue;
+    }
     UNDERSTORY_FUZZ_ASSERT(std::isfinite(d) && g.allFinite() && h.allFinite(), "query");
     const double bound =
         std::max(map.params().outside_distance, map.params().resolution * n.cast<double>().norm());

@@ -87,21 +87,35 @@ TEST_CASE("robust VoxelEsdf: insert, update, recenter and query with bad input",
     map.update();
     CHECK(map(V3(1, 1, 0.5), nullptr) == Approx(-diag));
   }
-  SECTION("queries: NaN, inf and far points give the outside value with zero derivatives") {
+  SECTION("queries: inf and far points give the outside value with zero derivatives") {
     map.insert_point(V3(1, 1, 0.5));
     map.update();
     V3 g;
     Matrix3<double> h;
-    for (const V3& q :
-         {V3(kNaN, 1, 1), V3(1, kInf, 1), V3(1, 1, -kInf), V3(1e6, 1e6, 1e6), V3(-1e300, 0, 0)}) {
+    for (const V3& q : {V3(1, kInf, 1), V3(1, 1, -kInf), V3(1e6, 1e6, 1e6), V3(-1e300, 0, 0)}) {
       CHECK(map(q, &g, &h) == p.outside_distance);
       CHECK(g.isZero());
       CHECK(h.isZero());
     }
+  }
+  SECTION("queries: NaN in, NaN out (value, gradient, Hessian), for both policies") {
+    // A NaN query is the caller's bug; a NaN distance lets the planner name it
+    // (field_non_finite) instead of reading clear space.
+    map.insert_point(V3(1, 1, 0.5));
+    map.update();
     VoxelEsdf<double>::Params occ = p;
     occ.outside = OutsidePolicy::occupied;
     VoxelEsdf<double> solid(occ);
-    CHECK(solid(V3(kNaN, 1, 1), nullptr) == -p.outside_distance);
+    for (const V3& q : {V3(kNaN, 1, 1), V3(1, kNaN, 1), V3(1, 1, kNaN)}) {
+      for (const VoxelEsdf<double>* m : {&map, &solid}) {
+        V3 g;
+        Matrix3<double> h;
+        CHECK(std::isnan((*m)(q, &g, &h)));
+        CHECK(g.array().isNaN().all());
+        CHECK(h.array().isNaN().all());
+        CHECK(std::isnan((*m)(q, nullptr)));
+      }
+    }
   }
   SECTION("recenter: NaN is ignored, a huge shift clears the grid, no reallocation") {
     map.insert_point(V3(1, 1, 0.5));
@@ -163,14 +177,17 @@ TEST_CASE("robust CylinderForest: bad trunks, empty forest, bad queries",
     CylinderForest<double> f({trunk(0, 0), trunk(3, 1)});
     V3 g;
     Matrix3<double> h;
-    for (const V3& q : {V3(kNaN, 0, 0), V3(0, kInf, 0), V3(-kInf, 0, 1), V3(1e6, 1e6, 1)}) {
+    for (const V3& q : {V3(0, kInf, 0), V3(-kInf, 0, 1), V3(1e6, 1e6, 1)}) {
       const double d = f(q, &g, &h);
       CHECK_FALSE(std::isnan(g.sum()));
       CHECK(d >= 0.0);
     }
-    // A NaN query reads as the cap (documented in docs/fields.md, O(1) since 46895f7): a caller
-    // that does not check its input sees clear space. The planner validates before querying.
-    CHECK(f(V3(kNaN, 0, 0), nullptr) == f.params().max_distance);
+    // NaN in, NaN out (docs/fields.md since dd84bb7): a caller that does not check its input
+    // gets a value the planner names (field_non_finite), never clear space.
+    CHECK(std::isnan(f(V3(kNaN, 0, 0), &g, &h)));
+    CHECK(g.array().isNaN().all());
+    CHECK(h.array().isNaN().all());
+    CHECK(std::isnan(f(V3(0, 0, kNaN), nullptr)));
     // Trunks at 1e6 m.
     CylinderForest<double> far({trunk(1e6, 1e6), trunk(1e6 + 3, 1e6 + 1)});
     CHECK(far(V3(1e6 + 1, 1e6, 1), &g) == Approx(1.0 - 0.15).epsilon(1e-9));
