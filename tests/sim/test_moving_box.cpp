@@ -190,3 +190,20 @@ TEST_CASE("the camera labels hits on a moving box and leaves the rest as before"
                     with_box, &labels_box) == understory::Status::non_finite_input);
   CHECK(with_box.empty());
 }
+
+TEST_CASE("moving boxes and the labelled scan compile and agree in float", "[sim][moving_box]") {
+  understory::DepthCamera<float> camera;
+  MovingBox<float> cube;
+  cube.position = Eigen::Vector3f(3.0f, 0.0f, 0.0f);
+  std::vector<Eigen::Vector3f> hits;
+  std::vector<int> labels;
+  REQUIRE(camera.scan({}, std::optional<float>(-1.5f), {cube}, 0.0f, Eigen::Vector3f::Zero(), 0.0f,
+                      hits, &labels) == understory::Status::success);
+  int on_cube = 0;
+  for (int l : labels) on_cube += l == 0;
+  CHECK(on_cube == 36);  // as in double: 6 x 6 rays on the near face
+  CHECK(ray_box_distance<float>(cube.position, cube.half_extents, Eigen::Vector3f::Zero(),
+                                Eigen::Vector3f(1.0f, 0.0f, 0.0f)) == 2.75f);
+  CHECK(understory::moving_box_distance(cube, Eigen::Vector3f(0.0f, 0.0f, 0.0f), 0.0f) ==
+        Approx(2.75f));
+}
