@@ -10,11 +10,13 @@
 
 #include "understory/field/cylinder_forest.hpp"
 #include "understory/field/distance_field.hpp"
+#include "understory/field/moving_obstacles.hpp"
 #include "understory/field/trunk.hpp"
 #include "understory/field/voxel_esdf.hpp"
 
 #include "understory/risk/risk_weight.hpp"
 
+#include "understory/search/arrival_window.hpp"
 #include "understory/search/astar.hpp"
 #include "understory/search/key_waypoints.hpp"
 

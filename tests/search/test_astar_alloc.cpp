@@ -128,3 +128,33 @@ TEST_CASE("A* and key waypoints do not allocate after warm-up", "[search][astar]
   CHECK(s5 == Status::success);
   CHECK(allocations > 0);
 }
+
+TEST_CASE("A* reserve: a larger box within the reservation does not allocate",
+          "[search][astar][alloc]") {
+  Trunks f;
+  f.xy = {Eigen::Vector2d(1.5, 0.1), Eigen::Vector2d(3, -0.4), Eigen::Vector2d(4.2, 0.5)};
+  const Vec start(0, 0, 1), goal(5.5, 0.3, 1.2);
+  const Vec small_min(-0.5, -1.5, 0.5), small_max(6, 1.5, 1.5);
+  const Vec big_min(-1.5, -3, 0), big_max(7, 3, 2.5);  // ~3.3x the nodes of the small box
+  const std::size_t big_nodes = 86 * 61 * 26;          // its lattice at 0.1 m, rounded up
+
+  AStar<double> reserved, plain;
+  reserved.reserve(big_nodes);
+  for (AStar<double>* a : {&reserved, &plain})  // warm-up: node table, heap and path
+    REQUIRE(a->search(f, start, goal, small_min, small_max).status == Status::success);
+
+  allocations = 0;
+  counting = true;
+  const Status s = reserved.search(f, start, goal, big_min, big_max).status;
+  counting = false;
+  CHECK(s == Status::success);
+  CHECK(allocations == 0);
+
+  // Without the reservation the same search grows the node table (the test can fail).
+  allocations = 0;
+  counting = true;
+  const Status t = plain.search(f, start, goal, big_min, big_max).status;
+  counting = false;
+  CHECK(t == Status::success);
+  CHECK(allocations > 0);
+}

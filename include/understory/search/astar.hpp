@@ -109,13 +109,18 @@ class AStar {
   const AStarResult<Scalar>& result() const { return result_; }
 
   /// Sizes the node table and the heap for boxes of up to `box_nodes` lattice nodes now, so
-  /// that searches in such boxes never grow them (and a long-running caller's peak memory is
-  /// reached at once instead of stepping up with the largest box seen). Capped at
-  /// max_box_nodes; costs 48 bytes per node (double).
+  /// that searches in such boxes never grow them. Both are written once here, so their pages
+  /// are resident from the start: a long-running caller's memory does not step up with the
+  /// largest box or open list seen, and no search page-faults on first touch. Capped at
+  /// max_box_nodes; costs 48 bytes per node (double). The heap may still grow past it when
+  /// one search pushes more entries than the box has nodes (re-opened nodes).
   void reserve(std::size_t box_nodes) {
     box_nodes = std::min(box_nodes, params_.max_box_nodes);
     if (nodes_.size() < box_nodes) nodes_.resize(box_nodes);
-    heap_.reserve(box_nodes);
+    if (heap_.capacity() < box_nodes) {
+      heap_.resize(box_nodes);  // value-initialises, i.e. touches, every entry
+      heap_.clear();
+    }
   }
 
   /// Searches from start to goal inside [box_min, box_max] (m). The returned reference stays
