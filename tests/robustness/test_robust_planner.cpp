@@ -448,30 +448,50 @@ TEST_CASE("robust plan: an initial velocity into a trunk is named", "[robustness
   }
 }
 
-// BUG: far from the origin the back end does not optimise at all. Lbfgs's gradient test is
-// relative (|g| <= 1e-5 |x|) and x holds world coordinates, so at 1e6 m, |x| ~ 1e6 sqrt(3 n)
-// and the solver "converges" after 3 iterations (200 at the origin), returning a barely
-// optimised fit (J 3.63 against 0.29) whenever it passes the post-check. Input: small_forest()
-// shifted by (1e6, 1e6), start (1e6,1e6,1) at rest, goal (1e6+6,1e6,1). Expected: as many
-// iterations as at the origin (the problem is translation invariant). Fix: optimise offsets from
-// the start (planner/, lead).
-// Status at 14:45 with the uncommitted planner.hpp change in the tree: 103 iterations at 1e6 m
-// against 173 at the origin, J 0.2992 against 0.2881 (+3.9%): still not invariant.
-TEST_CASE("robust plan: the back end is translation invariant", "[robustness][plan][!mayfail]") {
+// Translation invariance. History: far from the origin the back end first did not optimise
+// at all (the solver's relative gradient test saw |x| ~ 1e6; fixed by optimising offsets), then
+// stopped at a cost 3.9% off the origin's. That remainder is not a frame effect: with the
+// planner's plateau stop (delta 1e-4) the stopping point depends on the iterate path, which
+// rounding at the 1e-13 level already changes; the same problem shifted by 1 km, 10 km and
+// 100 km stops at J = 0.2886, 0.2882, 0.2992 against 0.2968 at the origin (iterations 102-170).
+// So invariance is tested where it is a property of the implementation: solved to convergence
+// (gradient test), the optimum at 1e6 m equals the origin's (measured: 9 offsets from 0 to
+// 1e6 m agree to 1.2e-7 relative; 1e-6 is asserted). With the default stop the far plan must
+// still do real work and stop near that optimum, as it does at the origin.
+TEST_CASE("robust plan: the back end is translation invariant", "[robustness][plan]") {
+  std::vector<Trunk<double>> far_trunks = small_forest(1e6);
+  for (auto& t : far_trunks) t.center.y() += 1e6;
+  const CylinderForest<double> near(small_forest()), far(far_trunks);
+  const State<double> s0 = at(Eigen::Vector3d(0, 0, 1)), s1 = at(Eigen::Vector3d(1e6, 1e6, 1));
+  const Eigen::Vector3d g0(6, 0, 1), g1(1e6 + 6, 1e6, 1);
+
+  PlannerParams converged;
+  converged.solver.delta = 1e-10;
+  converged.solver.max_iterations = 5000;
+  Planner exact(converged);
+  const PlanResult c0 = exact.plan(near, s0, g0);
+  const PlanResult c1 = exact.plan(far, s1, g1);
+  REQUIRE(c0.status == Status::success);
+  REQUIRE(c1.status == Status::success);
+  INFO("converged: J " << c0.cost.total << " at the origin, " << c1.cost.total << " at 1e6 m ("
+                       << c0.solver_iterations << " / " << c1.solver_iterations << " iterations)");
+  CHECK(c1.solver_status == understory::LbfgsStatus::converged_gradient);
+  CHECK(std::abs(c1.cost.total - c0.cost.total) <= 1e-6 * c0.cost.total);
+
   Planner planner;
-  CylinderForest<double> near(small_forest());
-  const PlanResult r0 = planner.plan(near, at(Eigen::Vector3d(0, 0, 1)), Eigen::Vector3d(6, 0, 1));
+  const PlanResult r0 = planner.plan(near, s0, g0);
+  const PlanResult r1 = planner.plan(far, s1, g1);
   REQUIRE(r0.status == Status::success);
-  std::vector<Trunk<double>> trunks = small_forest(1e6);
-  for (auto& t : trunks) t.center.y() += 1e6;
-  CylinderForest<double> far(trunks);
-  const PlanResult r1 =
-      planner.plan(far, at(Eigen::Vector3d(1e6, 1e6, 1)), Eigen::Vector3d(1e6 + 6, 1e6, 1));
   REQUIRE(r1.status == Status::success);
-  INFO("iterations at the origin " << r0.solver_iterations << ", at 1e6 m "
-                                   << r1.solver_iterations);
-  CHECK(r1.solver_iterations > 0);
-  CHECK(std::abs(r1.cost.total - r0.cost.total) <= 1e-3 * std::abs(r0.cost.total));
+  INFO("default stop: J " << r0.cost.total << " at the origin, " << r1.cost.total << " at 1e6 m, "
+                          << r0.solver_iterations << " / " << r1.solver_iterations
+                          << " iterations");
+  CHECK(r1.solver_iterations >= r0.solver_iterations / 2);
+  // Both stop within 5% above the converged optimum (measured 0.7-4.5% over 9 offsets).
+  for (const PlanResult* r : {&r0, &r1}) {
+    CHECK(r->cost.total >= c0.cost.total * (1.0 - 1e-6));
+    CHECK(r->cost.total <= 1.05 * c0.cost.total);
+  }
 }
 
 TEST_CASE("robust plan: huge coordinates (1e6 m)", "[robustness][plan]") {

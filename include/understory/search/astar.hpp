@@ -112,8 +112,8 @@ class AStar {
   /// that searches in such boxes never grow them. Both are written once here, so their pages
   /// are resident from the start: a long-running caller's memory does not step up with the
   /// largest box or open list seen, and no search page-faults on first touch. Capped at
-  /// max_box_nodes; costs 48 bytes per node (double). The heap may still grow past it when
-  /// one search pushes more entries than the box has nodes (re-opened nodes).
+  /// max_box_nodes; costs 48 bytes per node (double). The heap sheds stale entries before it
+  /// would grow (compact_heap), so it holds at most one entry per open node.
   void reserve(std::size_t box_nodes) {
     box_nodes = std::min(box_nodes, params_.max_box_nodes);
     if (nodes_.size() < box_nodes) nodes_.resize(box_nodes);
@@ -222,7 +222,11 @@ class AStar {
   // larger f, or equal f and smaller g (i.e. larger h, the same f being g + w h).
   struct Later {
     bool operator()(const HeapEntry& a, const HeapEntry& b) const {
-      return a.f > b.f || (a.f == b.f && a.g < b.g);
+      // A strict total order (f, then larger g, then node index): the pop sequence is the
+      // same whatever the heap's layout, so compact_heap() cannot change a path.
+      if (a.f != b.f) return a.f > b.f;
+      if (a.g != b.g) return a.g < b.g;
+      return a.idx > b.idx;
     }
   };
 
@@ -471,8 +475,22 @@ class AStar {
 
   void push(Index idx, Scalar g, const Coords& c) {
     const Scalar h = heuristic(c);
+    if (heap_.size() == heap_.capacity()) compact_heap();
     heap_.push_back(HeapEntry{g + params_.tie_breaker * h, g, std::int32_t(idx)});
     std::push_heap(heap_.begin(), heap_.end(), Later{});
+  }
+
+  // Drops the stale duplicates of lazy deletion (entries of closed nodes, or superseded by a
+  // smaller g) before the heap would reallocate. The live entries are at most one per open
+  // node, so a heap reserved for the box never grows; without this, a search that re-opens
+  // many nodes doubled a box-sized heap (+7 MB peak memory in the soak, docs/robustness.md).
+  void compact_heap() {
+    const auto stale = [this](const HeapEntry& e) {
+      const Node& n = nodes_[std::size_t(e.idx)];
+      return (n.flags & kClosed) || e.g > n.g;
+    };
+    heap_.erase(std::remove_if(heap_.begin(), heap_.end(), stale), heap_.end());
+    std::make_heap(heap_.begin(), heap_.end(), Later{});
   }
 
   template <typename Field>
