@@ -289,9 +289,98 @@ TEST_CASE("invalid parameters are reported, not used", "[optim][lbfgs]") {
   p = {};
   p.max_line_search_trials = 0;
   CHECK(Lbfgs<double>(p).minimize(f, x).status == LbfgsStatus::invalid_parameters);
+  p = {};
+  p.max_iterations = 0;  // no unlimited mode: see the NaN-wall test below
+  CHECK(Lbfgs<double>(p).minimize(f, x).status == LbfgsStatus::invalid_parameters);
   CHECK(calls == 0);
   CHECK(std::string(understory::to_string(LbfgsStatus::invalid_parameters)) ==
         "invalid_parameters");
+}
+
+// The fuzz finding tests/fuzz/findings/lbfgs-timeout-93e4731f, decoded: f = 1/2 y'Ay - b'y on
+// y = x - 1e6 (A = B'B + mu I), NaN where y_0 lies in (patch_lo, patch_lo + 0.5). The iterates
+// reach the slab's border and creep along it about 3 ulps per step, each step lowering f by
+// ~1e-9, more than rounding, so neither the plateau nor the stall test fires, and each step
+// costs a full 40-trial line search. With max_iterations = 0 meaning "no limit" the input ran
+// for hours (4 s per million steps, f still falling); there is no unlimited mode now, and the
+// call ends within max_iterations steps and their line-search budgets.
+TEST_CASE("the NaN-wall fuzz finding ends within its budget", "[optim][lbfgs]") {
+  const double b_rows[9][9] = {
+      {-1.7297076042608241, -1.4083498803551857, -1.0810392227800412, 1.7934688627723245,
+       -0.13281897027371592, 1.246814939525259, 1.9604518673573383, -0.093526371616951653,
+       0.54896453416882096},
+      {-1.533535678919054, -1.998553694234017, 1.7992863522493647, 1.8576187256911467,
+       0.63405567355472403, 1.2590821573700457, -0.52679203091754689, -0.77011580561607906,
+       -0.83673463418032812},
+      {-1.8789301262539981, -1.6075748538769745, 0.74215062846803503, 1.0581090257371488,
+       0.54555041515624936, 0.20002150906607019, 0.36063460371590006, 1.0949951376651801,
+       1.0289173621774235},
+      {0.31127943926256485, -0.70909792856135612, 1.1937637955122455, -0.60655705710667207,
+       1.3786938179693613, 0.36162275541997424, -1.0995620806352595, -0.78536198810241853,
+       -1.9139973074156138},
+      {1.5890445679370568, -1.3344111009562074, 1.5064237413367478, -1.2271406324398724,
+       0.51874725998506577, 1.6008365277266052, 1.2621678409976838, 0.12287082941035088,
+       -1.743262065585095},
+      {0.76918064137376163, -1.1989404599342932, 1.7408368131348393, -1.8566214743219671,
+       1.8168514848088368, 1.1726071834564209, -1.9999795559041211, 0.068808191184930756,
+       -0.89799943742608246},
+      {0.017007965937401615, 1.2443734601159266, -1.9000218262834625, -1.6569026201752566,
+       0.065264332052095142, 2, 2, 2, 2},
+      {2, 2, 1.2289111756901643, 1.5759641417468631, 1.2638767273871139, -0.093526371616951653,
+       0.54896453416881785, -1.8588235294117648, -1.8588235294117648},
+      {-1.8588235285461825, -1.8588235294117648, -1.8588235294117648, -1.8588235294109714,
+       1.4148661967221532, -1.6297457239083695, -1.3826938241626023, 1.5503937769335763,
+       0.31825243000934655}};
+  const int n = 9;
+  Eigen::MatrixXd B(n, n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) B(i, j) = b_rows[i][j];
+  const double mu = 5.812581134607667;
+  const Eigen::MatrixXd A = B.transpose() * B + mu * Eigen::MatrixXd::Identity(n, n);
+  VectorX<double> b(n), y_start(n);
+  b << 9.824564652283776, -9.5000096734642732, -8.2845131028443575, -9.9999999909673178,
+      -5.7528594154454229, -0.26669369314986113, 7.1555046362145447, -9.977538839520367,
+      7.3995895352516499;
+  y_start << 6.3458021311089396, 10, 10, 0, 10, 9.9999999968567863, 4.5679316502064466,
+      -2.0522008176194504, 8.1128651136532426;
+  const double offset = 1e6, patch_lo = 0.86809111153762775;
+  int calls = 0;
+  auto f = [&](const VectorX<double>& x, VectorX<double>& g) {
+    ++calls;
+    const VectorX<double> y = x - VectorX<double>::Constant(n, offset);
+    g = A * y - b;
+    if (y(0) > patch_lo && y(0) < patch_lo + 0.5) return std::numeric_limits<double>::quiet_NaN();
+    return 0.5 * y.dot(A * y) - b.dot(y);
+  };
+  const VectorX<double> x0 = y_start + VectorX<double>::Constant(n, offset);
+
+  LbfgsParameters<double> p;  // the finding's parameters are the defaults but max_iterations
+  p.max_iterations = 0;
+  VectorX<double> x = x0;
+  CHECK(Lbfgs<double>(p).minimize(f, x).status == LbfgsStatus::invalid_parameters);
+  CHECK(calls == 0);
+  CHECK(x == x0);
+
+  for (int budget : {100, 1000}) {
+    INFO("max_iterations " << budget);
+    p.max_iterations = budget;
+    x = x0;
+    VectorX<double> g(n);
+    const double f0 = f(x, g);
+    calls = 0;
+    const auto r = Lbfgs<double>(p).minimize(f, x);
+    INFO(understory::to_string(r.status)
+         << ", " << r.iterations << " steps, " << r.evaluations << " evaluations");
+    CHECK(r.iterations <= budget);
+    // One evaluation at the start and at most max_trials per line search, two searches (the
+    // direction and its steepest-descent retry) per step plus the final failed pair.
+    CHECK(r.evaluations <= 1 + 2 * (budget + 1) * p.max_line_search_trials);
+    CHECK(calls == r.evaluations);
+    REQUIRE(x.allFinite());
+    CHECK(std::isfinite(r.f));
+    CHECK(r.f < f0);
+    CHECK(r.f == f(x, g));
+  }
 }
 
 TEST_CASE("status names are distinct", "[optim][lbfgs]") {

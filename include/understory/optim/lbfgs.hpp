@@ -73,7 +73,10 @@ struct LbfgsParameters {
   /// past = 0 disables it. past >= 0, delta >= 0.
   int past = 3;
   Scalar delta = Scalar(1e-10);
-  int max_iterations = 1000;        ///< accepted steps; 0 means no limit
+  /// Accepted steps, >= 1. There is no unlimited setting: on a cost with a non-finite
+  /// region the iterates can creep along its border for ever (docs/robustness.md, the
+  /// NaN-wall finding), and a planner must return on time.
+  int max_iterations = 1000;
   int max_line_search_trials = 40;  ///< trial points per line search (evaluations, minus trials
                                     ///< that round to the start), >= 1
   Scalar armijo = Scalar(1e-4);     ///< c1, sufficient decrease, in (0, 1/2]
@@ -94,7 +97,7 @@ struct LbfgsParameters {
 
   bool valid() const {
     return memory >= 1 && gradient_tolerance >= Scalar(0) && relative_tolerance >= Scalar(0) &&
-           past >= 0 && delta >= Scalar(0) && max_iterations >= 0 && max_line_search_trials >= 1 &&
+           past >= 0 && delta >= Scalar(0) && max_iterations >= 1 && max_line_search_trials >= 1 &&
            armijo > Scalar(0) && armijo <= Scalar(0.5) && wolfe > armijo && wolfe < Scalar(1) &&
            min_step > Scalar(0) && max_step > min_step && curvature_epsilon >= Scalar(0) &&
            value_noise >= Scalar(0) && max_stalled_iterations >= 1 && std::isfinite(max_step);
@@ -259,7 +262,7 @@ class Lbfgs {
         result.status = LbfgsStatus::stalled;
         break;
       }
-      if (params_.max_iterations > 0 && result.iterations >= params_.max_iterations) {
+      if (result.iterations >= params_.max_iterations) {
         result.status = LbfgsStatus::max_iterations;
         break;
       }
