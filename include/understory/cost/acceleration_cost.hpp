@@ -48,40 +48,50 @@ class AccelerationCost {
     const Eigen::Index n = q.cols();
     if (gradient.cols() != n) return std::numeric_limits<Scalar>::quiet_NaN();
     const detail::FreeRange free = detail::free_range(n, params);
+    const detail::KnotScale<Scalar> scale(dt);
     Scalar cost = Scalar(0);
     Vector3<Scalar> g;
     for (Eigen::Index i = 3; i + 1 < n; ++i) {
-      const Vector3<Scalar> p = (q.col(i - 1) + Scalar(4) * q.col(i) + q.col(i + 1)) / Scalar(6);
+      const detail::Knot<Scalar> knot = detail::knot_at(q, i, scale);
       const Scalar d =
-          field_distance_at<Scalar>(field, p, detail::knot_field_time(params, i, dt), &g);
-      cost += add_knot(q, i, dt, params, d, g, free, gradient, gradient_scale);
+          field_distance_at<Scalar>(field, knot.p, detail::knot_field_time(params, i, dt), &g);
+      detail::KnotAdjoint<Scalar> adj;
+      cost += knot_term(knot, params, d, g, gradient_scale, adj);
+      detail::scatter_knot(adj, i, scale, free, gradient);
     }
     return cost;
   }
 
   /// Knot i's term given d and grad d at p_i; adds its scaled gradient to the free columns
-  /// among i-1, i, i+1 (shared field query in TotalCost).
+  /// among i-1, i, i+1.
   static Scalar add_knot(const ControlPoints<Scalar, 3>& q, Eigen::Index i, Scalar dt,
                          const CostParams<Scalar>& params, Scalar d, const Vector3<Scalar>& g,
                          const detail::FreeRange& free, ControlPoints<Scalar, 3>& gradient,
                          Scalar gradient_scale) {
+    const detail::KnotScale<Scalar> scale(dt);
+    detail::KnotAdjoint<Scalar> adj;
+    const Scalar value = knot_term(detail::knot_at(q, i, scale), params, d, g, gradient_scale, adj);
+    detail::scatter_knot(adj, i, scale, free, gradient);
+    return value;
+  }
+
+  /// Knot term on precomputed kinematics: returns w(d) |a_i|^2 and adds gradient_scale times
+  /// dJ/dp_i and dJ/da_i into adj (TotalCost shares the knot with J_e and J_d).
+  static Scalar knot_term(const detail::Knot<Scalar>& knot, const CostParams<Scalar>& params,
+                          Scalar d, const Vector3<Scalar>& g, Scalar gradient_scale,
+                          detail::KnotAdjoint<Scalar>& adj) {
     Scalar d_penalty;
     const Scalar penalty = detail::threshold_penalty(d, params.speed_distance, &d_penalty);
     if (penalty == Scalar(0)) return Scalar(0);  // inactive: value and gradient are 0
     Scalar d_floor_d;
     const Scalar d_floor = detail::smooth_distance_floor(d, params.distance_floor, &d_floor_d);
-    const Scalar inv_f2 = Scalar(1) / (d_floor * d_floor);
+    const Scalar inv_f = Scalar(1) / d_floor;
+    const Scalar inv_f2 = inv_f * inv_f;
     const Scalar weight = penalty * inv_f2;
-    const Scalar d_weight = d_penalty * inv_f2 - Scalar(2) * penalty * inv_f2 / d_floor * d_floor_d;
-    const Scalar inv_dt2 = Scalar(1) / (dt * dt);
-    const Vector3<Scalar> a = (q.col(i - 1) - Scalar(2) * q.col(i) + q.col(i + 1)) * inv_dt2;
-    const Scalar a2 = a.squaredNorm();
-
-    const Vector3<Scalar> d_p6 = (gradient_scale * d_weight * a2 / Scalar(6)) * g;
-    const Vector3<Scalar> d_a = (gradient_scale * Scalar(2) * weight * inv_dt2) * a;
-    if (free.contains(i - 1)) gradient.col(i - 1) += d_p6 + d_a;
-    if (free.contains(i)) gradient.col(i) += Scalar(4) * d_p6 - Scalar(2) * d_a;
-    if (free.contains(i + 1)) gradient.col(i + 1) += d_p6 + d_a;
+    const Scalar d_weight = (d_penalty - Scalar(2) * penalty * inv_f * d_floor_d) * inv_f2;
+    const Scalar a2 = knot.a.squaredNorm();
+    adj.d_p += (gradient_scale * d_weight * a2) * g;
+    adj.d_a += (gradient_scale * Scalar(2) * weight) * knot.a;
     return weight * a2;
   }
 };

@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 
 #include "understory/core/status.hpp"
+#include "understory/core/types.hpp"
 
 namespace understory {
 
@@ -100,6 +101,61 @@ FreeRange free_range(Eigen::Index n, const CostParams<Scalar>& params) {
   const Eigen::Index begin = params.fixed_start < 0 ? 0 : params.fixed_start;
   const Eigen::Index end = n - (params.fixed_end < 0 ? 0 : params.fixed_end);
   return FreeRange{begin, end};
+}
+
+/// Per-evaluation reciprocals of dt (1/s, 1/(2 s), 1/s^2): the knot terms multiply by them
+/// instead of dividing once per knot.
+template <typename Scalar>
+struct KnotScale {
+  Scalar inv_dt;
+  Scalar inv_2dt;
+  Scalar inv_dt2;
+  explicit KnotScale(Scalar dt)
+      : inv_dt(Scalar(1) / dt), inv_2dt(Scalar(0.5) * inv_dt), inv_dt2(inv_dt * inv_dt) {}
+};
+
+/// Knot i's position, velocity and acceleration from the relations of docs/math.md section 1
+/// (paper 2.1), computed once per knot and shared by J_e, J_ea and J_d's A_{i-1} = a_i.
+template <typename Scalar>
+struct Knot {
+  Vector3<Scalar> p;  ///< m, (q_{i-1} + 4 q_i + q_{i+1}) / 6
+  Vector3<Scalar> v;  ///< m/s, (q_{i+1} - q_{i-1}) / (2 dt)
+  Vector3<Scalar> a;  ///< m/s^2, (q_{i-1} - 2 q_i + q_{i+1}) / dt^2
+};
+
+template <typename Scalar>
+Knot<Scalar> knot_at(const ControlPoints<Scalar, 3>& q, Eigen::Index i,
+                     const KnotScale<Scalar>& k) {
+  const Vector3<Scalar> prev = q.col(i - 1), mid = q.col(i), next = q.col(i + 1);
+  const Vector3<Scalar> sum = prev + next;
+  Knot<Scalar> knot;
+  knot.p = (sum + Scalar(4) * mid) * (Scalar(1) / Scalar(6));
+  knot.v = (next - prev) * k.inv_2dt;
+  knot.a = (sum - Scalar(2) * mid) * k.inv_dt2;
+  return knot;
+}
+
+/// Sensitivities dJ/dp_i, dJ/dv_i, dJ/da_i of the knot terms (already weighted), summed over
+/// the terms that share knot i and then chained to q_{i-1}, q_i, q_{i+1} in one scatter.
+template <typename Scalar>
+struct KnotAdjoint {
+  Vector3<Scalar> d_p = Vector3<Scalar>::Zero();
+  Vector3<Scalar> d_v = Vector3<Scalar>::Zero();
+  Vector3<Scalar> d_a = Vector3<Scalar>::Zero();
+};
+
+/// Adds the knot's adjoint through dp/dq = (1, 4, 1) / 6, dv/dq = (-1, 0, 1) / (2 dt) and
+/// da/dq = (1, -2, 1) / dt^2 to the columns i-1, i, i+1 that lie in `free`.
+template <typename Scalar>
+void scatter_knot(const KnotAdjoint<Scalar>& adj, Eigen::Index i, const KnotScale<Scalar>& k,
+                  const FreeRange& free, ControlPoints<Scalar, 3>& gradient) {
+  const Vector3<Scalar> p6 = adj.d_p * (Scalar(1) / Scalar(6));
+  const Vector3<Scalar> v2 = adj.d_v * k.inv_2dt;
+  const Vector3<Scalar> a2 = adj.d_a * k.inv_dt2;
+  const Vector3<Scalar> outer = p6 + a2;
+  if (free.contains(i - 1)) gradient.col(i - 1) += outer - v2;
+  if (free.contains(i)) gradient.col(i) += Scalar(4) * p6 - Scalar(2) * a2;
+  if (free.contains(i + 1)) gradient.col(i + 1) += outer + v2;
 }
 
 /// F_c(x, thr) = (x - thr)^2 for x <= thr, else 0 (paper 3.2); writes dF/dx.

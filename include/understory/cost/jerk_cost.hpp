@@ -22,7 +22,14 @@ class JerkCost {
                   ControlPoints<Scalar, 3>& gradient, Scalar gradient_scale = Scalar(1)) const {
     const Eigen::Index n = q.cols();
     if (gradient.cols() != n) return std::numeric_limits<Scalar>::quiet_NaN();
-    const detail::FreeRange free = detail::free_range(n, params);
+    return accumulate(q, detail::free_range(n, params), gradient, gradient_scale);
+  }
+
+  /// J_s, adding gradient_scale * dJ_s/dq into the columns in `free` (TotalCost passes all
+  /// columns and clears the fixed ones once at the end).
+  static Scalar accumulate(const ControlPoints<Scalar, 3>& q, const detail::FreeRange& free,
+                           ControlPoints<Scalar, 3>& gradient, Scalar gradient_scale) {
+    const Eigen::Index n = q.cols();
     const Scalar c[4] = {Scalar(-1), Scalar(3), Scalar(-3), Scalar(1)};
     Scalar cost = Scalar(0);
     for (Eigen::Index i = 0; i + 3 < n; ++i) {

@@ -76,49 +76,71 @@ class SpeedCost {
     const Eigen::Index n = q.cols();
     if (gradient.cols() != n) return std::numeric_limits<Scalar>::quiet_NaN();
     const detail::FreeRange free = detail::free_range(n, params);
+    const detail::KnotScale<Scalar> scale(dt);
     Scalar cost = Scalar(0);
     Vector3<Scalar> g;
     Matrix3<Scalar> h;
     for (Eigen::Index i = 3; i + 1 < n; ++i) {
-      const Vector3<Scalar> p = (q.col(i - 1) + Scalar(4) * q.col(i) + q.col(i + 1)) / Scalar(6);
+      const detail::Knot<Scalar> knot = detail::knot_at(q, i, scale);
       const Scalar d = detail::distance_with_hessian_at(
-          field, p, detail::knot_field_time(params, i, dt), params.speed_distance, g, h);
-      cost += add_knot(q, i, dt, params, d, g, h, free, gradient, gradient_scale);
+          field, knot.p, detail::knot_field_time(params, i, dt), params.speed_distance, g, h);
+      detail::KnotAdjoint<Scalar> adj;
+      cost += knot_term(knot, params, d, g, h, gradient_scale, adj);
+      detail::scatter_knot(adj, i, scale, free, gradient);
     }
     return cost;
   }
 
   /// Knot i's term given d, grad d and (when d <= d_thr0) H at p_i; adds its scaled
-  /// gradient to the free columns among i-1, i, i+1. TotalCost shares one field query per
-  /// knot between J_e and J_ea through this.
+  /// gradient to the free columns among i-1, i, i+1.
   static Scalar add_knot(const ControlPoints<Scalar, 3>& q, Eigen::Index i, Scalar dt,
                          const CostParams<Scalar>& params, Scalar d, const Vector3<Scalar>& g,
                          const Matrix3<Scalar>& h, const detail::FreeRange& free,
                          ControlPoints<Scalar, 3>& gradient, Scalar gradient_scale) {
+    const detail::KnotScale<Scalar> scale(dt);
+    detail::KnotAdjoint<Scalar> adj;
+    const Scalar value =
+        knot_term(detail::knot_at(q, i, scale), params, d, g, h, gradient_scale, adj);
+    detail::scatter_knot(adj, i, scale, free, gradient);
+    return value;
+  }
+
+  /// Knot term on precomputed kinematics: returns eta F_c S and adds gradient_scale times
+  /// dJ/dp_i and dJ/dv_i into adj (TotalCost shares the knot, its field query and the
+  /// scatter with J_ea and J_d). h is read only when d <= d_thr0.
+  static Scalar knot_term(const detail::Knot<Scalar>& knot, const CostParams<Scalar>& params,
+                          Scalar d, const Vector3<Scalar>& g, const Matrix3<Scalar>& h,
+                          Scalar gradient_scale, detail::KnotAdjoint<Scalar>& adj) {
     Scalar d_penalty;
     const Scalar penalty = detail::threshold_penalty(d, params.speed_distance, &d_penalty);
     if (penalty == Scalar(0)) return Scalar(0);  // inactive: value and gradient are 0
-    const Scalar inv_2dt = Scalar(1) / (Scalar(2) * dt);
-    const Vector3<Scalar> v = (q.col(i + 1) - q.col(i - 1)) * inv_2dt;
-    const Scalar s = std::sqrt(v.squaredNorm() + kSpeedEpsilon * kSpeedEpsilon);
+    const Vector3<Scalar>& v = knot.v;
+    // direction_cosine (risk_weight.hpp) inlined: its smoothed norm |v|_e with the same
+    // epsilon is s itself, so one sqrt serves both, and 1/|v|_e^2 = (1/s)^2 saves divisions.
+    constexpr Scalar eps2 = kSpeedEpsilon * kSpeedEpsilon;
+    const Scalar s = std::sqrt(v.squaredNorm() + eps2);
+    const Scalar inv_s = Scalar(1) / s;
+    const Scalar inv_g = Scalar(1) / std::sqrt(g.squaredNorm() + eps2);
+    const Scalar inv_norms = inv_s * inv_g;
+    const Scalar beta = v.dot(g) * inv_norms;
     const Scalar s_excess = s - params.v_thr;
     const Scalar speed_term = s_excess * s_excess;
-    Vector3<Scalar> d_beta_d_v, d_beta_d_g;
-    const Scalar beta = direction_cosine(v, g, &d_beta_d_v, &d_beta_d_g);
     const Scalar eta = risk_weight(beta, params.alpha);
     // risk_weight_derivative's identity, without a second exp.
     const Scalar d_eta = -params.alpha * eta * (Scalar(1) - eta / Scalar(2));
+    const Scalar eta_penalty = eta * penalty;
 
-    const Scalar beta_factor = d_eta * penalty * speed_term;
-    const Vector3<Scalar> d_v =
-        beta_factor * d_beta_d_v + (eta * penalty * Scalar(2) * s_excess / s) * v;
-    const Vector3<Scalar> d_p = beta_factor * (h * d_beta_d_g) + (eta * speed_term * d_penalty) * g;
-    const Vector3<Scalar> d_p6 = (gradient_scale / Scalar(6)) * d_p;
-    const Vector3<Scalar> d_v2 = (gradient_scale * inv_2dt) * d_v;
-    if (free.contains(i - 1)) gradient.col(i - 1) += d_p6 - d_v2;
-    if (free.contains(i)) gradient.col(i) += Scalar(4) * d_p6;
-    if (free.contains(i + 1)) gradient.col(i + 1) += d_p6 + d_v2;
-    return eta * penalty * speed_term;
+    // dbeta/dv = g / (|v|_e |g|_e) - beta v / |v|_e^2, dbeta/dg symmetric (direction_cosine).
+    const Scalar beta_factor = gradient_scale * d_eta * penalty * speed_term;
+    const Scalar bv = beta * inv_s * inv_s, bg = beta * inv_g * inv_g;
+    adj.d_v +=
+        (beta_factor * inv_norms) * g +
+        (gradient_scale * (Scalar(2) * eta_penalty * s_excess * inv_s) - beta_factor * bv) * v;
+    // H dbeta/dg = inv_norms H v - bg H g: the product is zero exactly when beta_factor is
+    // (speed_term = 0, s = v_thr), the only case where H may be skipped.
+    if (beta_factor != Scalar(0)) adj.d_p += beta_factor * (h * (inv_norms * v - bg * g));
+    adj.d_p += (gradient_scale * eta * speed_term * d_penalty) * g;
+    return eta_penalty * speed_term;
   }
 };
 

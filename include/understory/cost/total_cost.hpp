@@ -34,25 +34,44 @@ class TotalCost {
                   ControlPoints<Scalar, 3>& gradient,
                   CostBreakdown<Scalar>* breakdown = nullptr) const {
     UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, Scalar);
-    gradient.resize(3, q.cols());
+    const Eigen::Index n = q.cols();
+    gradient.resize(3, n);
     gradient.setZero();
     const CostWeights<Scalar>& w = params_.weights;
+    const detail::KnotScale<Scalar> scale(dt);
+    // Every term writes into every column; the fixed ones are cleared once at the end, which
+    // gives the same free columns as the terms' own free-range checks.
+    const detail::FreeRange all{0, n};
     CostBreakdown<Scalar> terms;
-    terms.smoothness = jerk_.evaluate(q, params_, gradient, w.smoothness);
-    terms.collision = collision_.evaluate(field, q, dt, params_, gradient, w.collision);
-    terms.feasibility = feasibility_.evaluate(q, dt, params_, gradient, w.feasibility);
-    // J_e and J_ea share one field query per knot (with the Hessian where J_e needs it).
-    const detail::FreeRange free = detail::free_range(q.cols(), params_);
-    Vector3<Scalar> g;
+    terms.smoothness = JerkCost<Scalar>::accumulate(q, all, gradient, w.smoothness);
+    terms.feasibility =
+        FeasibilityCost<Scalar>::velocity_terms(q, scale, params_, all, gradient, w.feasibility);
+    // One pass over knots 1..n-2: the knot's p, v, a once; J_d's A_{i-1} = a_i; from knot 3 on
+    // J_c at q_i and one field query at p_i (with the Hessian where J_e needs it) shared by
+    // J_e and J_ea; one scatter of the summed knot adjoint.
+    Vector3<Scalar> g, g_c;
     Matrix3<Scalar> h;
-    for (Eigen::Index i = 3; i + 1 < q.cols(); ++i) {
-      const Vector3<Scalar> p = (q.col(i - 1) + Scalar(4) * q.col(i) + q.col(i + 1)) / Scalar(6);
-      const Scalar d = detail::distance_with_hessian_at(
-          field, p, detail::knot_field_time(params_, i, dt), params_.speed_distance, g, h);
-      terms.speed +=
-          SpeedCost<Scalar>::add_knot(q, i, dt, params_, d, g, h, free, gradient, w.speed);
-      terms.acceleration += AccelerationCost<Scalar>::add_knot(q, i, dt, params_, d, g, free,
-                                                               gradient, w.acceleration);
+    for (Eigen::Index i = 1; i + 1 < n; ++i) {
+      const detail::Knot<Scalar> knot = detail::knot_at(q, i, scale);
+      detail::KnotAdjoint<Scalar> adj;
+      terms.feasibility += detail::limit_penalty(knot.a, params_.a_max, w.feasibility, adj.d_a);
+      if (i >= 3) {
+        const Scalar t = detail::knot_field_time(params_, i, dt);
+        const Scalar d_c = field_distance_at<Scalar>(field, Vector3<Scalar>(q.col(i)), t, &g_c);
+        Scalar d_penalty_c;
+        terms.collision += detail::threshold_penalty(d_c, params_.collision_distance, &d_penalty_c);
+        if (d_penalty_c != Scalar(0)) gradient.col(i) += (w.collision * d_penalty_c) * g_c;
+        const Scalar d =
+            detail::distance_with_hessian_at(field, knot.p, t, params_.speed_distance, g, h);
+        terms.speed += SpeedCost<Scalar>::knot_term(knot, params_, d, g, h, w.speed, adj);
+        terms.acceleration +=
+            AccelerationCost<Scalar>::knot_term(knot, params_, d, g, w.acceleration, adj);
+      }
+      detail::scatter_knot(adj, i, scale, all, gradient);
+    }
+    const detail::FreeRange free = detail::free_range(n, params_);
+    for (Eigen::Index j = 0; j < n; ++j) {
+      if (!free.contains(j)) gradient.col(j).setZero();
     }
     terms.total = w.smoothness * terms.smoothness + w.collision * terms.collision +
                   w.feasibility * terms.feasibility + w.speed * terms.speed +
@@ -63,9 +82,6 @@ class TotalCost {
 
  private:
   CostParams<Scalar> params_;
-  JerkCost<Scalar> jerk_;
-  CollisionCost<Scalar> collision_;
-  FeasibilityCost<Scalar> feasibility_;
 };
 
 }  // namespace understory
