@@ -74,6 +74,7 @@ void BM_ForestQueryGradient(benchmark::State& state) {
     i = (i + 1) & (kPoints - 1);
   }
   state.counters["cell_m"] = forest.cell_size();
+  state.counters["MB"] = static_cast<double>(forest.memory_bytes()) / 1e6;
 }
 // Fixed density (0.1 trunk/m^2, a dense stand): 100 trunks on a 32 m square vs 100,000 on
 // 1 km^2. Fixed area: 100 vs 100,000 trunks on 1 km^2.
@@ -108,6 +109,7 @@ void BM_ForestBuild(benchmark::State& state) {
   for (auto _ : state) {
     const CylinderForest<double> forest(trunks);
     benchmark::DoNotOptimize(forest.cell_size());
+    state.counters["MB"] = static_cast<double>(forest.memory_bytes()) / 1e6;
   }
 }
 BENCHMARK(BM_ForestBuild)->Arg(100000)->Unit(benchmark::kMillisecond);

@@ -369,3 +369,58 @@ TEST_CASE("CylinderForest meets the contract, in double and float", "[field][for
   Eigen::Matrix3f H;
   CHECK(forest(Eigen::Vector3f(1.15f, 0.0f, 1.0f), &g, &H) == Approx(1.0f));
 }
+
+TEST_CASE("CylinderForest candidate cells are exact near ties, offsets and overlaps",
+          "[field][forest]") {
+  // The candidate grid settles a query from a per-cell list when the 2-D nearest trunk is
+  // also the 3-D nearest; these worlds stress the list filter and the hand-over to the
+  // general search: points nearly equidistant from two trunks, short trunks next to tall
+  // ones (the 2-D winner is not the 3-D one above its top), disks larger than the cells,
+  // overlapping trunks, and coordinates offset as in a UTM frame.
+  std::mt19937_64 rng(31);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  struct World {
+    double offset, extent, r_lo, r_hi;
+    int n;
+  };
+  for (const World& w : {World{0.0, 60.0, 0.05, 0.4, 400}, World{0.0, 30.0, 0.8, 3.0, 150},
+                         World{5.0e5, 80.0, 0.1, 0.5, 600}, World{0.0, 5.0, 0.3, 1.5, 40}}) {
+    std::vector<Trunk<double>> trunks(static_cast<std::size_t>(w.n));
+    for (Trunk<double>& t : trunks) {
+      t.center = Eigen::Vector2d(w.offset + w.extent * u(rng), w.offset + w.extent * u(rng));
+      t.radius = w.r_lo + (w.r_hi - w.r_lo) * u(rng);
+      t.base = -1.0 + 0.5 * u(rng);
+      t.top = u(rng) < 0.5 ? 1.0 + 2.0 * u(rng) : 10.0 + 10.0 * u(rng);
+    }
+    for (const bool ground : {false, true}) {
+      Forest::Params params;
+      if (ground) params.ground_height = -0.5;
+      const Forest forest(trunks, params);
+      REQUIRE(forest.status() == understory::Status::success);
+      std::uniform_int_distribution<std::size_t> pick(0, trunks.size() - 1);
+      for (int i = 0; i < 3000; ++i) {
+        // On the weighted bisector of two trunks (|p - c_a| - R_a = |p - c_b| - R_b), moved
+        // off it by up to 1e-9 m, at heights below, within and above the short tops.
+        const Trunk<double>& a = trunks[pick(rng)];
+        const Trunk<double>& b = trunks[pick(rng)];
+        const Eigen::Vector2d ab = b.center - a.center;
+        const double len = ab.norm();
+        if (len < 1e-6) continue;
+        const Eigen::Vector2d e = ab / len, n(-e.y(), e.x());
+        // Point on the segment where the two radial distances agree, then slid sideways along
+        // the normal (a first-order move along the bisector).
+        const double s = 0.5 * (len + a.radius - b.radius);
+        const Eigen::Vector2d q =
+            a.center + s * e + (2.0 * u(rng) - 1.0) * 0.2 * len * n + (u(rng) - 0.5) * 2e-9 * e;
+        const Eigen::Vector3d p(q.x(), q.y(), -1.5 + 6.0 * u(rng));
+        const Reference ref = brute_force(trunks, params, p);
+        Eigen::Vector3d g;
+        REQUIRE(forest(p, &g) == Approx(ref.distance).margin(1e-9));
+        // Random points over the world and just around it.
+        const Eigen::Vector3d r(w.offset - 2.0 + (w.extent + 4.0) * u(rng),
+                                w.offset - 2.0 + (w.extent + 4.0) * u(rng), -1.5 + 6.0 * u(rng));
+        REQUIRE(forest(r, &g) == Approx(brute_force(trunks, params, r).distance).margin(1e-9));
+      }
+    }
+  }
+}

@@ -182,6 +182,10 @@ class CylinderForest {
       if (hessian) hessian->setConstant(nan);
       return nan;
     }
+    if (fast_nx_ > 0) {
+      Scalar d;
+      if (fast_query(p, gradient, hessian, d)) return d;
+    }
     const Nearest n = nearest(p, true);
     if (n.cell_entry != kNone) {
       return cylinder_signed_distance(cell_trunks_[n.cell_entry].trunk, p, gradient, hessian);
@@ -192,6 +196,18 @@ class CylinderForest {
     }
     if (hessian) hessian->setZero();
     return n.distance;
+  }
+
+  /// Heap memory (bytes) held by the forest: trunks, the general grid and the candidate
+  /// grid (capacities, so what is resident once touched).
+  std::size_t memory_bytes() const {
+    return trunks_.capacity() * sizeof(Trunk<Scalar>) +
+           cell_start_.capacity() * sizeof(std::uint32_t) +
+           cell_trunks_.capacity() * sizeof(CellEntry) +
+           cell_trunk_index_.capacity() * sizeof(std::uint32_t) +
+           fast_start_.capacity() * sizeof(std::uint32_t) +
+           fast_index_.capacity() * sizeof(std::uint32_t) +
+           fast_trunks_.capacity() * sizeof(FastTrunk);
   }
 
   /// Index into trunks() of the nearest trunk (ignoring the ground), or none when no trunk
@@ -210,7 +226,14 @@ class CylinderForest {
   // scattered trunks the nearest is then usually within the margin and the query ends after
   // p's own cell (1.2 cells read per query on average); ~7 listed copies per trunk.
   static constexpr double kCellPerSpacing = 1.0;
-  static constexpr double kMarginPerSpacing = 0.75;
+  static constexpr double kMarginPerSpacing = 0.0;
+  // Candidate grid (fast_query): cell edge as a fraction of the mean spacing, subcells per
+  // edge for the per-cell filter, rings searched at build before a cell is left to the
+  // general search, and the cell budget per trunk. Chosen by measurement (docs/fields.md).
+  static constexpr double kFastCellPerSpacing = 0.5;
+  static constexpr int kFastSubcells = 4;
+  static constexpr int kFastMaxRings = 6;
+  static constexpr double kFastCellsPerTrunk = 8.0;
 
   struct Nearest {
     Scalar distance;
@@ -320,6 +343,272 @@ class CylinderForest {
       std::copy(entries.begin(), entries.begin() + count, cell_trunks_.begin() + b);
       std::copy(indices.begin(), indices.begin() + count, cell_trunk_index_.begin() + b);
     }
+    build_fast_grid(static_cast<double>(x_max), static_cast<double>(y_max), per_trunk);
+  }
+
+  // ---- Candidate grid (the fast path) -------------------------------------------------
+  //
+  // Every trunk satisfies d >= r = rho - R (all three pieces of cylinder_signed_distance).
+  // For a cell C let U = min_j max_{q in C} r_j(q). A trunk i with min_{q in C} r_i(q) > U
+  // is beaten everywhere in C by the trunk attaining U, so the minimiser of r over all trunks
+  // at any p in C is among the cell's candidates {i : min_C r_i <= U}; the filter is applied
+  // per subcell (kFastSubcells^2 of them) and the cell keeps the union, a tighter set. If the
+  // winner w also has its axial term a_w <= min(0, r_w) (p within its height, and on the
+  // radial piece if inside), then d_w = r_w <= r_j <= d_j for every trunk j: w is the exact
+  // nearest trunk. Otherwise (above or below the winner, inside near a cap, outside the
+  // grid rectangle, or a cell whose neighbourhood was too empty to bound at build) the
+  // general search answers. All arithmetic of the build is in double on cells padded by a
+  // rounding allowance, so the filter only ever keeps too many.
+  struct alignas(sizeof(Scalar) == 8 ? 32 : 16) FastTrunk {
+    Scalar cx, cy, radius;  // m
+    float base_up;          // base rounded up to float (m): a conservative z test
+    float top_down;         // top rounded down to float (m)
+  };
+
+  // True when the candidate grid settles the query (d and derivatives written).
+  bool fast_query(const Vector3<Scalar>& p, Vector3<Scalar>* gradient, Matrix3<Scalar>* hessian,
+                  Scalar& d) const {
+    const Scalar u = (p.x() - x0_) * fast_inv_cell_;
+    const Scalar v = (p.y() - y0_) * fast_inv_cell_;
+    if (!(u >= Scalar(0) && u <= fast_extent_x_ && v >= Scalar(0) && v <= fast_extent_y_))
+      return false;
+    const int i = std::min(static_cast<int>(u), fast_nx_ - 1);
+    const int j = std::min(static_cast<int>(v), fast_ny_ - 1);
+    const std::size_t c = static_cast<std::size_t>(j) * static_cast<std::size_t>(fast_nx_) +
+                          static_cast<std::size_t>(i);
+    const std::uint32_t b = fast_start_[c], e = fast_start_[c + 1];
+    if (b == e) return false;  // left to the general search at build
+    const std::uint32_t* ids = fast_index_.data();
+    const FastTrunk* ft = fast_trunks_.data();
+    // Branch-free minimum of r over the candidates (all are read: ~3 on average).
+    std::uint32_t w = ids[b];
+    Scalar dx = p.x() - ft[w].cx, dy = p.y() - ft[w].cy;
+    Scalar rho = std::sqrt(dx * dx + dy * dy);
+    Scalar r = rho - ft[w].radius;
+    for (std::uint32_t k = b + 1; k < e; ++k) {
+      const std::uint32_t id = ids[k];
+      const Scalar dxk = p.x() - ft[id].cx, dyk = p.y() - ft[id].cy;
+      const Scalar rhok = std::sqrt(dxk * dxk + dyk * dyk);
+      const Scalar rk = rhok - ft[id].radius;
+      const bool better = rk < r;
+      w = better ? id : w;
+      dx = better ? dxk : dx;
+      dy = better ? dyk : dy;
+      rho = better ? rhok : rho;
+      r = better ? rk : r;
+    }
+    const Scalar z = p.z();
+    const Scalar a =
+        std::max(static_cast<Scalar>(ft[w].base_up) - z, z - static_cast<Scalar>(ft[w].top_down));
+    if (!(a <= std::min(Scalar(0), r))) return false;
+    // The same order as nearest(): cap, then ground, then trunks, each winning only when
+    // strictly nearer.
+    Scalar best = params_.max_distance;
+    bool ground = false;
+    if (params_.ground_height) {
+      const Scalar dg = z - *params_.ground_height;
+      if (dg < best) {
+        best = dg;
+        ground = true;
+      }
+    }
+    if (r < best) {
+      // Radial piece of cylinder_signed_distance, same arithmetic (bit-identical result).
+      d = r;
+      if (!gradient && !hessian) return true;
+      const bool on_axis = !(rho > Scalar(0));
+      const Scalar inv_rho = on_axis ? Scalar(0) : Scalar(1) / rho;
+      const Scalar nx = on_axis ? Scalar(1) : dx * inv_rho;
+      const Scalar ny = on_axis ? Scalar(0) : dy * inv_rho;
+      if (gradient) *gradient = Vector3<Scalar>(nx, ny, Scalar(0));
+      if (hessian) {
+        hessian->setZero();
+        if (!on_axis) {
+          (*hessian)(0, 0) = (Scalar(1) - nx * nx) * inv_rho;
+          (*hessian)(0, 1) = (*hessian)(1, 0) = -nx * ny * inv_rho;
+          (*hessian)(1, 1) = (Scalar(1) - ny * ny) * inv_rho;
+        }
+      }
+      return true;
+    }
+    d = best;
+    if (gradient) *gradient = Vector3<Scalar>(Scalar(0), Scalar(0), ground ? Scalar(1) : Scalar(0));
+    if (hessian) hessian->setZero();
+    return true;
+  }
+
+  void build_fast_grid(double x_max, double y_max, double per_trunk) {
+    const std::size_t n = trunks_.size();
+    const double x0 = static_cast<double>(x0_), y0 = static_cast<double>(y0_);
+    const double width = x_max - x0, height = y_max - y0;
+    const double max_cells = std::max(65536.0, kFastCellsPerTrunk * static_cast<double>(n));
+    double h = kFastCellPerSpacing * std::min(per_trunk, static_cast<double>(cell_));
+    h = std::max(h, std::sqrt(width * height / max_cells));
+    long long fnx = 0, fny = 0;
+    for (;;) {
+      fnx = static_cast<long long>(std::floor(width / h)) + 1;
+      fny = static_cast<long long>(std::floor(height / h)) + 1;
+      if (static_cast<double>(fnx) * static_cast<double>(fny) <= max_cells) break;
+      h *= 1.5;
+    }
+    fast_nx_ = static_cast<int>(fnx);
+    fast_ny_ = static_cast<int>(fny);
+    fast_cell_ = static_cast<Scalar>(h);
+    fast_inv_cell_ = Scalar(1) / fast_cell_;
+    fast_extent_x_ = static_cast<Scalar>(fast_nx_);
+    fast_extent_y_ = static_cast<Scalar>(fast_ny_);
+
+    fast_trunks_.resize(n);
+    double r_max = 0.0;
+    for (std::size_t k = 0; k < n; ++k) {
+      const Trunk<Scalar>& t = trunks_[k];
+      float base_up = static_cast<float>(t.base), top_down = static_cast<float>(t.top);
+      if (static_cast<double>(base_up) < static_cast<double>(t.base))
+        base_up = std::nextafter(base_up, std::numeric_limits<float>::infinity());
+      if (static_cast<double>(top_down) > static_cast<double>(t.top))
+        top_down = std::nextafter(top_down, -std::numeric_limits<float>::infinity());
+      fast_trunks_[k] = FastTrunk{t.center.x(), t.center.y(), t.radius, base_up, top_down};
+      r_max = std::max(r_max, static_cast<double>(t.radius));
+    }
+
+    // Home lists: each trunk in the cell of its centre (CSR).
+    const std::size_t cells =
+        static_cast<std::size_t>(fast_nx_) * static_cast<std::size_t>(fast_ny_);
+    auto home = [&](const Trunk<Scalar>& t, int& i, int& j) {
+      i = clamp_index((static_cast<double>(t.center.x()) - x0) / h, fast_nx_);
+      j = clamp_index((static_cast<double>(t.center.y()) - y0) / h, fast_ny_);
+    };
+    std::vector<std::uint32_t> home_start(cells + 1, 0), home_list(n);
+    int hi, hj;
+    for (const Trunk<Scalar>& t : trunks_) {
+      home(t, hi, hj);
+      ++home_start[static_cast<std::size_t>(hj) * fast_nx_ + hi + 1];
+    }
+    for (std::size_t c = 0; c < cells; ++c) home_start[c + 1] += home_start[c];
+    {
+      std::vector<std::uint32_t> fill(home_start.begin(), home_start.end() - 1);
+      for (std::size_t k = 0; k < n; ++k) {
+        home(trunks_[k], hi, hj);
+        home_list[fill[static_cast<std::size_t>(hj) * fast_nx_ + hi]++] =
+            static_cast<std::uint32_t>(k);
+      }
+    }
+
+    // Rounding allowance (m): query-side cell arithmetic in Scalar and build-side in double.
+    const double coord =
+        std::max({std::fabs(x0), std::fabs(y0), std::fabs(x_max), std::fabs(y_max)});
+    const double pad =
+        64.0 * static_cast<double>(std::numeric_limits<Scalar>::epsilon()) * (coord + h) + 1e-12;
+    struct Rect {
+      double x0, y0, x1, y1;
+    };
+    // Lower and upper bounds of r_t over a rectangle: nearest and farthest point of it.
+    auto lower = [&](const FastTrunk& t, const Rect& q) {
+      const double cx = static_cast<double>(t.cx), cy = static_cast<double>(t.cy);
+      const double gx = std::max({q.x0 - cx, cx - q.x1, 0.0});
+      const double gy = std::max({q.y0 - cy, cy - q.y1, 0.0});
+      return std::sqrt(gx * gx + gy * gy) - static_cast<double>(t.radius);
+    };
+    auto upper = [&](const FastTrunk& t, const Rect& q) {
+      const double cx = static_cast<double>(t.cx), cy = static_cast<double>(t.cy);
+      const double fx = std::max(std::fabs(cx - q.x0), std::fabs(cx - q.x1));
+      const double fy = std::max(std::fabs(cy - q.y0), std::fabs(cy - q.y1));
+      return std::sqrt(fx * fx + fy * fy) - static_cast<double>(t.radius);
+    };
+    auto for_ring = [&](int ci, int cj, int k, auto&& visit) {
+      for (int j = std::max(cj - k, 0); j <= std::min(cj + k, fast_ny_ - 1); ++j) {
+        const bool edge_row = j == cj - k || j == cj + k;
+        for (int i = std::max(ci - k, 0); i <= std::min(ci + k, fast_nx_ - 1); ++i) {
+          if (!edge_row && i != ci - k && i != ci + k) continue;
+          const std::size_t c = static_cast<std::size_t>(j) * fast_nx_ + i;
+          for (std::uint32_t e = home_start[c]; e < home_start[c + 1]; ++e) visit(home_list[e]);
+        }
+      }
+    };
+
+    fast_start_.assign(cells + 1, 0);
+    fast_index_.clear();
+    fast_index_.reserve(4 * n);
+    std::vector<std::uint32_t> gathered, kept;
+    std::vector<double> gathered_lower;
+    std::vector<char> keep;
+    const double sub = h / kFastSubcells;
+    for (int cj = 0; cj < fast_ny_; ++cj) {
+      for (int ci = 0; ci < fast_nx_; ++ci) {
+        const std::size_t c = static_cast<std::size_t>(cj) * fast_nx_ + ci;
+        fast_start_[c] = static_cast<std::uint32_t>(fast_index_.size());
+        const Rect cell{x0 + h * ci - pad, y0 + h * cj - pad, x0 + h * (ci + 1) + pad,
+                        y0 + h * (cj + 1) + pad};
+        // An upper bound U0 >= U from the trunks of the first non-empty ring and the next.
+        double u0 = std::numeric_limits<double>::infinity();
+        int first = -1;
+        for (int k = 0; k <= kFastMaxRings && (first < 0 || k <= first + 1); ++k) {
+          for_ring(ci, cj, k, [&](std::uint32_t t) {
+            u0 = std::min(u0, upper(fast_trunks_[t], cell));
+            if (first < 0) first = k;
+          });
+        }
+        if (first < 0) continue;  // empty neighbourhood: general search
+        // Every trunk with lower bound <= U0 has its centre within D = U0 + r_max of the
+        // cell, so its home cell is at most floor(D / h) + 1 rings away (the + 1 for a centre
+        // on a cell boundary; 1e-9 for the rounding of home()).
+        const double reach_m = std::max(u0 + r_max + pad, 0.0);
+        const int reach = static_cast<int>(std::floor(reach_m / h + 1e-9)) + 1;
+        if (reach > kFastMaxRings) continue;
+        gathered.clear();
+        gathered_lower.clear();
+        double u = std::numeric_limits<double>::infinity();
+        for (int k = 0; k <= reach; ++k)
+          for_ring(ci, cj, k, [&](std::uint32_t t) {
+            const double lo = lower(fast_trunks_[t], cell);
+            if (lo > u0) return;
+            gathered.push_back(t);
+            gathered_lower.push_back(lo);
+            u = std::min(u, upper(fast_trunks_[t], cell));
+          });
+        // Cell filter, then the union of the subcell filters (each subcell's U over the
+        // cell's survivors is exact: the trunk attaining it survives the cell filter).
+        kept.clear();
+        const double tol = 1e-12 * (1.0 + coord + std::fabs(u));
+        for (std::size_t g = 0; g < gathered.size(); ++g)
+          if (gathered_lower[g] <= u + tol) kept.push_back(gathered[g]);
+        if (kept.size() == 1) {
+          fast_index_.push_back(kept[0]);
+          continue;
+        }
+        keep.assign(kept.size(), 0);
+        for (int sj = 0; sj < kFastSubcells; ++sj)
+          for (int si = 0; si < kFastSubcells; ++si) {
+            const Rect q{x0 + h * ci + sub * si - pad, y0 + h * cj + sub * sj - pad,
+                         x0 + h * ci + sub * (si + 1) + pad, y0 + h * cj + sub * (sj + 1) + pad};
+            double us = std::numeric_limits<double>::infinity();
+            for (const std::uint32_t t : kept) us = std::min(us, upper(fast_trunks_[t], q));
+            const double tol_s = 1e-12 * (1.0 + coord + std::fabs(us));
+            for (std::size_t g = 0; g < kept.size(); ++g) {
+              // lower <= us + tol_s without the square root: |gap| <= us + tol_s + R.
+              if (keep[g]) continue;
+              const FastTrunk& t = fast_trunks_[kept[g]];
+              const double reach_s = us + tol_s + static_cast<double>(t.radius);
+              if (reach_s < 0.0) continue;
+              const double cx = static_cast<double>(t.cx), cy = static_cast<double>(t.cy);
+              const double gx = std::max({q.x0 - cx, cx - q.x1, 0.0});
+              const double gy = std::max({q.y0 - cy, cy - q.y1, 0.0});
+              if (gx * gx + gy * gy <= reach_s * reach_s * (1.0 + 1e-12)) keep[g] = 1;
+            }
+          }
+        for (std::size_t g = 0; g < kept.size(); ++g)
+          if (keep[g]) fast_index_.push_back(kept[g]);
+      }
+    }
+    fast_start_[cells] = static_cast<std::uint32_t>(fast_index_.size());
+    fast_index_.shrink_to_fit();
+  }
+
+  static int clamp_index(double f, int n) {
+    const double c = std::floor(f);
+    if (!(c >= 0.0)) return 0;
+    if (c >= static_cast<double>(n - 1)) return n - 1;
+    return static_cast<int>(c);
   }
 
   std::size_t cell_id(int i, int j) const {
@@ -448,6 +737,13 @@ class CylinderForest {
   };
   std::vector<CellEntry> cell_trunks_;
   std::vector<std::uint32_t> cell_trunk_index_;  // index into trunks_ of each copy
+  // Candidate grid (fast_query): same origin (x0_, y0_), its own edge.
+  int fast_nx_ = 0, fast_ny_ = 0;
+  Scalar fast_cell_ = Scalar(1), fast_inv_cell_ = Scalar(1);      // m, 1/m
+  Scalar fast_extent_x_ = Scalar(0), fast_extent_y_ = Scalar(0);  // grid size in cells
+  std::vector<std::uint32_t> fast_start_;  // CSR offsets, size fast_nx * fast_ny + 1
+  std::vector<std::uint32_t> fast_index_;  // candidate trunks of each cell (index into trunks_)
+  std::vector<FastTrunk> fast_trunks_;     // trunks_ in query layout
 };
 
 }  // namespace understory
