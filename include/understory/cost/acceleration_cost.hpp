@@ -21,7 +21,7 @@ namespace understory {
 namespace detail {
 /// The C1 floor d_f(d) of the header comment; writes d d_f / d d. NaN propagates.
 template <typename Scalar>
-Scalar smooth_distance_floor(Scalar d, Scalar floor, Scalar* derivative) {
+UNDERSTORY_COST_INLINE Scalar smooth_distance_floor(Scalar d, Scalar floor, Scalar* derivative) {
   if (d >= Scalar(2) * floor) {
     *derivative = Scalar(1);
     return d;
@@ -77,9 +77,10 @@ class AccelerationCost {
 
   /// Knot term on precomputed kinematics: returns w(d) |a_i|^2 and adds gradient_scale times
   /// dJ/dp_i and dJ/da_i into adj (TotalCost shares the knot with J_e and J_d).
-  static Scalar knot_term(const detail::Knot<Scalar>& knot, const CostParams<Scalar>& params,
-                          Scalar d, const Vector3<Scalar>& g, Scalar gradient_scale,
-                          detail::KnotAdjoint<Scalar>& adj) {
+  UNDERSTORY_COST_INLINE static Scalar knot_term(const detail::Knot<Scalar>& knot,
+                                                 const CostParams<Scalar>& params, Scalar d,
+                                                 const Vector3<Scalar>& g, Scalar gradient_scale,
+                                                 detail::KnotAdjoint<Scalar>& adj) {
     Scalar d_penalty;
     const Scalar penalty = detail::threshold_penalty(d, params.speed_distance, &d_penalty);
     if (penalty == Scalar(0)) return Scalar(0);  // inactive: value and gradient are 0

@@ -10,6 +10,15 @@
 #include "understory/core/status.hpp"
 #include "understory/core/types.hpp"
 
+// The per-knot helpers are small but GCC's size heuristics keep several of them out of line
+// at -O3, which costs argument spills on every knot (measured with bench_cost); forcing them
+// inline is part of the hot-path budget, not a correctness matter.
+#if defined(__GNUC__) || defined(__clang__)
+#define UNDERSTORY_COST_INLINE inline __attribute__((always_inline))
+#else
+#define UNDERSTORY_COST_INLINE inline
+#endif
+
 namespace understory {
 
 /// Paper Table 1. feasibility = 1e-5 is the paper's value; erratum 4 (design.md) says it
@@ -124,8 +133,8 @@ struct Knot {
 };
 
 template <typename Scalar>
-Knot<Scalar> knot_at(const ControlPoints<Scalar, 3>& q, Eigen::Index i,
-                     const KnotScale<Scalar>& k) {
+UNDERSTORY_COST_INLINE Knot<Scalar> knot_at(const ControlPoints<Scalar, 3>& q, Eigen::Index i,
+                                            const KnotScale<Scalar>& k) {
   const Vector3<Scalar> prev = q.col(i - 1), mid = q.col(i), next = q.col(i + 1);
   const Vector3<Scalar> sum = prev + next;
   Knot<Scalar> knot;
@@ -147,8 +156,9 @@ struct KnotAdjoint {
 /// Adds the knot's adjoint through dp/dq = (1, 4, 1) / 6, dv/dq = (-1, 0, 1) / (2 dt) and
 /// da/dq = (1, -2, 1) / dt^2 to the columns i-1, i, i+1 that lie in `free`.
 template <typename Scalar>
-void scatter_knot(const KnotAdjoint<Scalar>& adj, Eigen::Index i, const KnotScale<Scalar>& k,
-                  const FreeRange& free, ControlPoints<Scalar, 3>& gradient) {
+UNDERSTORY_COST_INLINE void scatter_knot(const KnotAdjoint<Scalar>& adj, Eigen::Index i,
+                                         const KnotScale<Scalar>& k, const FreeRange& free,
+                                         ControlPoints<Scalar, 3>& gradient) {
   const Vector3<Scalar> p6 = adj.d_p * (Scalar(1) / Scalar(6));
   const Vector3<Scalar> v2 = adj.d_v * k.inv_2dt;
   const Vector3<Scalar> a2 = adj.d_a * k.inv_dt2;
@@ -160,7 +170,7 @@ void scatter_knot(const KnotAdjoint<Scalar>& adj, Eigen::Index i, const KnotScal
 
 /// F_c(x, thr) = (x - thr)^2 for x <= thr, else 0 (paper 3.2); writes dF/dx.
 template <typename Scalar>
-Scalar threshold_penalty(Scalar x, Scalar threshold, Scalar* derivative) {
+UNDERSTORY_COST_INLINE Scalar threshold_penalty(Scalar x, Scalar threshold, Scalar* derivative) {
   if (!(x > threshold)) {  // also taken for NaN, which then propagates into the cost
     const Scalar e = x - threshold;
     *derivative = Scalar(2) * e;

@@ -23,7 +23,8 @@ namespace detail {
 /// (the roundings of |u|^2, u_max^2 and sqrt are each < 1 eps relative), so skipping the sqrt
 /// there takes exactly the branch that testing |u| > u_max takes. NaN gives 0, as that test.
 template <typename Scalar>
-Scalar limit_penalty(const Vector3<Scalar>& u, Scalar u_max, Scalar scale, Vector3<Scalar>& d_u) {
+UNDERSTORY_COST_INLINE Scalar limit_penalty(const Vector3<Scalar>& u, Scalar u_max, Scalar scale,
+                                            Vector3<Scalar>& d_u) {
   constexpr Scalar kMargin = Scalar(1) - Scalar(64) * std::numeric_limits<Scalar>::epsilon();
   const Scalar u2 = u.squaredNorm();
   if (!(u2 > u_max * u_max * kMargin)) return Scalar(0);

@@ -108,9 +108,11 @@ class SpeedCost {
   /// Knot term on precomputed kinematics: returns eta F_c S and adds gradient_scale times
   /// dJ/dp_i and dJ/dv_i into adj (TotalCost shares the knot, its field query and the
   /// scatter with J_ea and J_d). h is read only when d <= d_thr0.
-  static Scalar knot_term(const detail::Knot<Scalar>& knot, const CostParams<Scalar>& params,
-                          Scalar d, const Vector3<Scalar>& g, const Matrix3<Scalar>& h,
-                          Scalar gradient_scale, detail::KnotAdjoint<Scalar>& adj) {
+  UNDERSTORY_COST_INLINE static Scalar knot_term(const detail::Knot<Scalar>& knot,
+                                                 const CostParams<Scalar>& params, Scalar d,
+                                                 const Vector3<Scalar>& g, const Matrix3<Scalar>& h,
+                                                 Scalar gradient_scale,
+                                                 detail::KnotAdjoint<Scalar>& adj) {
     Scalar d_penalty;
     const Scalar penalty = detail::threshold_penalty(d, params.speed_distance, &d_penalty);
     if (penalty == Scalar(0)) return Scalar(0);  // inactive: value and gradient are 0
