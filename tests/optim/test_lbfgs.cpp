@@ -555,3 +555,108 @@ TEST_CASE("a bracket narrower than the rounding of x counts as collapsed", "[opt
   CHECK(collapsed_in_x(xf, df, 0.0f, 1e-5f));
   CHECK_FALSE(collapsed_in_x(xf, df, 0.0f, 1e-3f));
 }
+
+TEMPLATE_TEST_CASE("the first line search uses the tighter curvature constant first_wolfe",
+                   "[optim][lbfgs]", double, float) {
+  // f = x'x from (3, 0): the unit-length first trial x0 - g0/|g0| = (2, 0) has slope ratio
+  // g1'g0 / g0'g0 = 2/3, so it satisfies the strong Wolfe condition at 0.9 but not at 0.1.
+  using V = VectorX<TestType>;
+  auto f = [](const V& y, V& g) {
+    g = TestType(2) * y;
+    return y.squaredNorm();
+  };
+  for (LineSearch ls : kLineSearches) {
+    for (bool tight : {true, false}) {
+      INFO(understory::to_string(ls) << (tight ? ", first_wolfe 0.1" : ", first_wolfe 0.9"));
+      LbfgsParameters<TestType> p;
+      p.line_search = ls;
+      p.gradient_tolerance = TestType(1e-4);
+      if (!tight) p.first_wolfe = p.wolfe;
+      Lbfgs<TestType> solver(p);
+      V x(2), g0(2), x1(2), g1(2);
+      x << TestType(3), TestType(0);
+      const V x0 = x;
+      g0 = TestType(2) * x0;
+      int evaluations = 0, evaluations_at_1 = 0;
+      const auto r = solver.minimize(
+          [&](const V& y, V& g) {
+            ++evaluations;
+            return f(y, g);
+          },
+          x,
+          [&](int k, const V& y, TestType, const V& g) {
+            if (k == 1) {
+              x1 = y;
+              g1 = g;
+              evaluations_at_1 = evaluations;
+            }
+            return true;
+          });
+      CHECK(r.status == LbfgsStatus::converged_gradient);
+      REQUIRE(evaluations_at_1 >= 2);
+      const TestType ratio = g1.dot(g0) / g0.squaredNorm();  // phi'(t) / phi'(0), d = -g0
+      if (tight) {
+        // More-Thuente: strong Wolfe |ratio| <= c2; Lewis-Overton: weak Wolfe ratio <= c2.
+        CHECK((ls == LineSearch::more_thuente ? std::abs(ratio) : ratio) <= p.first_wolfe);
+        CHECK(evaluations_at_1 > 2);  // the unit trial alone was not enough
+      } else {
+        CHECK(evaluations_at_1 == 2);  // f(x0) and the accepted unit trial
+        CHECK(x1 == x0 - g0 / g0.norm());
+      }
+    }
+  }
+  LbfgsParameters<TestType> p;
+  V x = V::Ones(2);
+  p.first_wolfe = p.armijo;
+  CHECK(Lbfgs<TestType>(p).minimize(f, x).status == LbfgsStatus::invalid_parameters);
+  p.first_wolfe = TestType(1);
+  CHECK(Lbfgs<TestType>(p).minimize(f, x).status == LbfgsStatus::invalid_parameters);
+}
+
+TEST_CASE("a line search stops once f cannot resolve the decrease the model predicts",
+          "[optim][lbfgs]") {
+  // phi(t) = 1e6 + t, but the reported slope is -1 everywhere (a gradient that lies), so every
+  // trial fails sufficient decrease and the bracket [0, u] shrinks towards the start. Once
+  // u |phi'(0)| <= value_noise |phi(0)| (2.2e-9 here, against 2.2e-16 for the bracket to
+  // collapse in x), no trial can show a resolvable decrease: the search must end there,
+  // with no_decrease and the start returned.
+  using V = VectorX<double>;
+  const understory::LineSearchSettings<double> settings;
+  V x0(1), d(1), g0(1), x(1), grad(1);
+  x0 << 1.0;
+  d << 1.0;
+  std::vector<double> steps;
+  auto phi = [&](const V& y, V& g) {
+    steps.push_back(y(0) - 1.0);
+    g << -1.0;
+    return 1e6 + (y(0) - 1.0);
+  };
+  const double f0 = phi(x0, g0);
+  const double cutoff = settings.value_noise * std::abs(f0) / std::abs(g0.dot(d));
+  for (LineSearch ls : kLineSearches) {
+    INFO(understory::to_string(ls));
+    steps.clear();
+    understory::LineSearchBuffers<double> buffers;
+    buffers.resize(1);
+    double fx = 0;
+    const auto r = ls == LineSearch::more_thuente
+                       ? understory::more_thuente_search(phi, x0, f0, g0, d, 1.0, settings, x, grad,
+                                                         fx, buffers)
+                       : understory::lewis_overton_search(phi, x0, f0, g0, d, 1.0, settings, x,
+                                                          grad, fx, buffers);
+    CHECK(r.status == understory::LineSearchStatus::no_decrease);
+    CHECK(x == x0);
+    CHECK(fx == f0);
+    CHECK(r.evaluations == static_cast<int>(steps.size()));
+    REQUIRE(steps.size() >= 2);
+    CHECK(r.evaluations < settings.max_trials);
+    // Every trial after the first was evaluated while the smallest failed step so far still
+    // allowed a resolvable decrease.
+    double smallest_failed = steps.front();
+    for (std::size_t i = 1; i < steps.size(); ++i) {
+      CHECK(smallest_failed > cutoff);
+      smallest_failed = std::min(smallest_failed, steps[i]);
+    }
+    CHECK(smallest_failed <= cutoff);  // and it stopped right after crossing the cutoff
+  }
+}

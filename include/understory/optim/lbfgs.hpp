@@ -10,7 +10,8 @@
 //   bounded independently of how small the gradient is;
 // * the first step and every restart try x - g / |g| (a unit-length steepest-descent step),
 //   since no curvature is known yet to scale it (alternatives measured and rejected:
-//   docs/optimizer.md, "What was tried");
+//   docs/optimizer.md, "What was tried"); the first line search uses the tighter curvature
+//   constant first_wolfe, so the first pair measures curvature near the minimiser along -g;
 // * a failed line search clears the memory and retries once from steepest descent;
 // * no exceptions, no heap allocation after the buffers are sized for a dimension.
 
@@ -81,6 +82,14 @@ struct LbfgsParameters {
                                     ///< that round to the start), >= 1
   Scalar armijo = Scalar(1e-4);     ///< c1, sufficient decrease, in (0, 1/2]
   Scalar wolfe = Scalar(0.9);       ///< c2, curvature, in (armijo, 1)
+  /// c2 of the first line search only, in (armijo, 1); wolfe to disable. Its direction is -g
+  /// and its first trial a unit-length guess with no curvature behind it, and the pair it
+  /// produces sets the scaling gamma = s'y / y'y of every later step until newer pairs arrive.
+  /// 0.1 is the value Nocedal & Wright (sec. 3.1) give for directions that are not
+  /// quasi-Newton (nonlinear CG); 0.9 is theirs for quasi-Newton steps, kept below.
+  /// Restarts keep `wolfe`: they follow a failed search, usually at the rounding floor, where
+  /// a tight search spends trials on differences f cannot resolve (docs/optimizer.md).
+  Scalar first_wolfe = Scalar(0.1);
   Scalar min_step = Scalar(1e-20);  ///< line-search step bounds, 0 < min_step < max_step
   Scalar max_step = Scalar(1e20);
   /// Pair acceptance s'y > curvature_epsilon |s| |y|, i.e. cos(s, y) above rounding; default
@@ -99,8 +108,9 @@ struct LbfgsParameters {
     return memory >= 1 && gradient_tolerance >= Scalar(0) && relative_tolerance >= Scalar(0) &&
            past >= 0 && delta >= Scalar(0) && max_iterations >= 1 && max_line_search_trials >= 1 &&
            armijo > Scalar(0) && armijo <= Scalar(0.5) && wolfe > armijo && wolfe < Scalar(1) &&
-           min_step > Scalar(0) && max_step > min_step && curvature_epsilon >= Scalar(0) &&
-           value_noise >= Scalar(0) && max_stalled_iterations >= 1 && std::isfinite(max_step);
+           first_wolfe > armijo && first_wolfe < Scalar(1) && min_step > Scalar(0) &&
+           max_step > min_step && curvature_epsilon >= Scalar(0) && value_noise >= Scalar(0) &&
+           max_stalled_iterations >= 1 && std::isfinite(max_step);
   }
 };
 
@@ -202,6 +212,7 @@ class Lbfgs {
         continue;
       }
       step = std::max(ls.min_step, std::min(ls.max_step, step));
+      ls.wolfe = result.iterations == 0 ? params_.first_wolfe : params_.wolfe;
       x_previous_ = x;
       grad_previous_ = grad_;
       const Scalar f_previous = fx;

@@ -366,6 +366,14 @@ LineSearchResult<Scalar> more_thuente_search(
       stmin = stp + kExtrapolateLower * (stp - stx);
       stmax = stp + kExtrapolateUpper * (stp - stx);
     }
+    // Every trial so far lies above the start (stx = 0) and the linear model
+    // phi(0) + t phi'(0) predicts at most value_noise |phi(0)| of decrease anywhere in the
+    // bracket: no trial left can show a decrease that f resolves, so the search ends instead
+    // of shrinking the bracket to the rounding of x (Meyer: 650 -> 577 evaluations).
+    if (bracketed && !best.found && stx == Scalar(0) &&
+        stmax * (-dg0) <= settings.value_noise * abs(f0)) {
+      break;
+    }
     stp = max(settings.min_step, min(settings.max_step, stp));
     if (stp >= cap) stp = stx + Scalar(0.5) * (cap - stx);
     if ((bracketed && (stp <= stmin || stp >= stmax)) ||
@@ -425,6 +433,12 @@ LineSearchResult<Scalar> lewis_overton_search(
       t = Scalar(0.5) * (lower + upper);
       if (upper - lower <= settings.step_tolerance * upper || t < settings.min_step) break;
       if (line_search_detail::collapsed_in_x(x0, d, lower, upper)) break;
+      // No decrease yet and the linear model predicts at most value_noise |phi(0)| of
+      // decrease up to `upper`: f cannot resolve any trial left (as in more_thuente_search).
+      if (!best.found && lower == Scalar(0) &&
+          upper * (-dg0) <= settings.value_noise * std::abs(f0)) {
+        break;
+      }
     } else {
       t = Scalar(2) * t;
       if (t > settings.max_step) break;
