@@ -142,23 +142,16 @@ class VoxelEsdf {
   /// voxel needs only one of them (the other is 0 there).
   void update() {
     if (voxel_count() == 0) return;
-    scan_rows();
-    // y lines: tiles are z-slabs, nx lines of length ny.
-    for (int z = 0; z < nz_; ++z) transform_tile(static_cast<std::size_t>(z) * nx_ * ny_, ny_, nx_);
-    // z lines: tiles are y-rows across all slabs, nx lines of length nz.
-    for (int y = 0; y < ny_; ++y)
-      transform_tile(static_cast<std::size_t>(y) * nx_, nz_, static_cast<std::size_t>(nx_) * ny_);
-    const std::size_t n = voxel_count();
-    const Scalar res = params_.resolution;
-    const std::size_t table = root_table_.size();
-    for (std::size_t i = 0; i < n; ++i) {
-      const std::int32_t s = squared_[i];
-      const std::size_t su = static_cast<std::size_t>(s);
-      const Scalar d = su < table ? root_table_[su]
-                       : s < kInf ? res * std::sqrt(static_cast<Scalar>(s))
-                                  : empty_distance_;
-      distance_[i] = occupied_[i] ? -d : d;
+    // Pass order keeps each slab cache-resident: the x scan of a slab's rows, then its y
+    // lines; the z lines last, converted to signed metres as they are written back.
+    const std::size_t slab = static_cast<std::size_t>(nx_) * static_cast<std::size_t>(ny_);
+    for (int z = 0; z < nz_; ++z) {
+      const std::size_t base = static_cast<std::size_t>(z) * slab;
+      scan_rows(base / static_cast<std::size_t>(nx_), static_cast<std::size_t>(ny_));
+      transform_tile<false>(base, ny_, static_cast<std::size_t>(nx_));  // y lines
     }
+    for (int y = 0; y < ny_; ++y)  // z lines: tiles are y-rows across all slabs
+      transform_tile<true>(static_cast<std::size_t>(y) * nx_, nz_, slab);
   }
 
   /// Rolling window: moves the grid so its origin is new_origin rounded to a whole number
@@ -308,23 +301,32 @@ class VoxelEsdf {
 
   // Pass 1, along x (contiguous): distance in voxels to the nearest voxel of the other kind
   // in the same row by a forward and a backward scan; stored squared, kInf if none.
-  void scan_rows() {
+  // Rows first_row .. first_row + rows - 1 (row r starts at voxel r * nx).
+  void scan_rows(std::size_t first_row, std::size_t rows) {
     const int n = nx_;
-    const std::size_t rows = static_cast<std::size_t>(ny_) * nz_;
     constexpr int kFar = 1 << 29;
-    for (std::size_t r = 0; r < rows; ++r) {
+    for (std::size_t r = first_row; r < first_row + rows; ++r) {
       const std::uint8_t* occ = occupied_.data() + r * n;
       std::int32_t* out = squared_.data() + r * n;
+      // A row of one kind has no site for its voxels along x: no scan needed.
+      const std::uint8_t first = occ[0];
+      if (std::all_of(occ + 1, occ + n, [first](std::uint8_t o) { return o == first; })) {
+        std::fill(out, out + n, kInf);
+        continue;
+      }
       int last_occupied = -kFar, last_free = -kFar;
+      // Selects rather than a store through a chosen reference: no branches.
       for (int i = 0; i < n; ++i) {
         const bool o = occ[i] != 0;
-        (o ? last_occupied : last_free) = i;
+        last_occupied = o ? i : last_occupied;
+        last_free = o ? last_free : i;
         out[i] = i - (o ? last_free : last_occupied);  // provisional: unsquared forward gap
       }
       last_occupied = last_free = 2 * kFar;
       for (int i = n - 1; i >= 0; --i) {
         const bool o = occ[i] != 0;
-        (o ? last_occupied : last_free) = i;
+        last_occupied = o ? i : last_occupied;
+        last_free = o ? last_free : i;
         const std::int32_t g = std::min(out[i], (o ? last_free : last_occupied) - i);
         out[i] = g >= n ? kInf : g * g;
       }
@@ -334,22 +336,30 @@ class VoxelEsdf {
   // Gathers nx lines of length `len` starting at base + x with element stride `stride` into
   // a contiguous tile (reading whole x-rows at a time), transforms each line, scatters the
   // results back.
+  // to_distance: write signed metres into distance_ instead of squared voxels (last pass).
+  template <bool to_distance>
   void transform_tile(std::size_t base, int len, std::size_t stride) {
     const int lines = nx_;
     const std::size_t ulen = static_cast<std::size_t>(len);
+    // Raw pointers: the byte stores below may alias anything, so the compiler would reload
+    // the vectors' data pointers on every element otherwise.
+    std::int32_t* const tile = tile_.data();
+    std::uint8_t* const tile_occ = tile_occupied_.data();
+    const std::int32_t* const squared = squared_.data();
+    const std::uint8_t* const occupied = occupied_.data();
     for (int q = 0; q < len; ++q) {
       const std::size_t offset = base + static_cast<std::size_t>(q) * stride;
-      const std::int32_t* src = squared_.data() + offset;
-      const std::uint8_t* osrc = occupied_.data() + offset;
+      const std::int32_t* src = squared + offset;
+      const std::uint8_t* osrc = occupied + offset;
       for (int x = 0; x < lines; ++x) {
-        tile_[static_cast<std::size_t>(x) * ulen + q] = src[x];
-        tile_occupied_[static_cast<std::size_t>(x) * ulen + q] = osrc[x];
+        tile[static_cast<std::size_t>(x) * ulen + q] = src[x];
+        tile_occ[static_cast<std::size_t>(x) * ulen + q] = osrc[x];
       }
     }
     Backoff free_backoff, occupied_backoff;
     for (int x = 0; x < lines; ++x) {
-      std::int32_t* f = tile_.data() + static_cast<std::size_t>(x) * ulen;
-      const std::uint8_t* occ = tile_occupied_.data() + static_cast<std::size_t>(x) * ulen;
+      std::int32_t* f = tile + static_cast<std::size_t>(x) * ulen;
+      const std::uint8_t* occ = tile_occ + static_cast<std::size_t>(x) * ulen;
       int n_occupied = 0;
       for (int q = 0; q < len; ++q) n_occupied += occ[q];
       // The outputs of one sign are the voxels of that kind; a line needs no pass for a
@@ -359,9 +369,29 @@ class VoxelEsdf {
       if (n_free > 0) transform_kind<false>(f, occ, len, n_free, free_backoff);
       if (n_occupied > 0) transform_kind<true>(f, occ, len, n_occupied, occupied_backoff);
     }
+    if (!to_distance) {
+      for (int q = 0; q < len; ++q) {
+        std::int32_t* dst = squared_.data() + base + static_cast<std::size_t>(q) * stride;
+        for (int x = 0; x < lines; ++x) dst[x] = tile[static_cast<std::size_t>(x) * ulen + q];
+      }
+      return;
+    }
+    const Scalar res = params_.resolution;
+    const std::size_t table = root_table_.size();
+    const Scalar* const root = root_table_.data();
+    Scalar* const distance = distance_.data();
     for (int q = 0; q < len; ++q) {
-      std::int32_t* dst = squared_.data() + base + static_cast<std::size_t>(q) * stride;
-      for (int x = 0; x < lines; ++x) dst[x] = tile_[static_cast<std::size_t>(x) * ulen + q];
+      const std::size_t offset = base + static_cast<std::size_t>(q) * stride;
+      Scalar* dst = distance + offset;
+      const std::uint8_t* osrc = occupied + offset;
+      for (int x = 0; x < lines; ++x) {
+        const std::int32_t sq = tile[static_cast<std::size_t>(x) * ulen + q];
+        const std::size_t su = static_cast<std::size_t>(sq);
+        const Scalar d = su < table  ? root[su]
+                         : sq < kInf ? res * std::sqrt(static_cast<Scalar>(sq))
+                                     : empty_distance_;
+        dst[x] = osrc[x] ? -d : d;
+      }
     }
   }
 
@@ -430,8 +460,10 @@ class VoxelEsdf {
         top = std::max(top, o);
       }
     }
-    for (int q = 0; q < n; ++q)
-      if ((occ[q] != 0) == inside) f[q] = out[q] >= kBig ? kInf : out[q];
+    for (int q = 0; q < n; ++q) {  // a select, not a branch: vectorises
+      const std::int32_t v = out[q] >= kBig ? kInf : out[q];
+      f[q] = (occ[q] != 0) == inside ? v : f[q];
+    }
     return true;
   }
 
@@ -554,7 +586,7 @@ class VoxelEsdf {
   int nx_ = 0, ny_ = 0, nz_ = 0;
   Scalar empty_distance_ = Scalar(0);   // m, grid diagonal: the value with no site at all
   std::vector<std::uint8_t> occupied_;  // 1 = occupied, x fastest, then y, then z
-  std::vector<std::int32_t> squared_;   // squared EDT in voxel units (one sign per voxel)
+  std::vector<std::int32_t> squared_;   // squared EDT in voxels after x and y (one sign each)
   std::vector<Scalar> root_table_;      // root_table_[s] = res * sqrt(s) (m)
   std::vector<Scalar> distance_;        // signed distance (m) at voxel centres
   std::vector<int> envelope_sites_;     // F&H: parabola apexes
