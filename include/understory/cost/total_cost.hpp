@@ -1,9 +1,11 @@
 #pragma once
 // The back-end objective of paper 3.2:
 //   J = l1 J_s + l2 J_c + l3 J_d + l4 J_e + la J_ea
-// with the weights of CostParams::weights. Each term adds its weighted gradient straight
-// into the output (gradient_scale), so no scratch matrix is needed and evaluate() does not
-// allocate once `gradient` has the shape of q. A time-aware field is read at the knot times
+// with the weights of CostParams::weights. The terms are the classes of this directory, each
+// usable alone; TotalCost runs J_s and J_d's V_i as they are and everything per knot in one
+// pass (docs/math.md section 4, "TotalCost"), adding the weighted gradients straight into
+// the output, so no scratch matrix is needed and evaluate() does not allocate once
+// `gradient` has the shape of q. A time-aware field is read at the knot times
 // params().start_time + (i - 1) dt (CostParams::start_time, docs/moving_obstacles.md); a
 // static field compiles to the same code as before start_time existed.
 
