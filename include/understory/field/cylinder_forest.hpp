@@ -515,15 +515,25 @@ class CylinderForest {
       const double fy = std::max(std::fabs(cy - q.y0), std::fabs(cy - q.y1));
       return std::sqrt(fx * fx + fy * fy) - static_cast<double>(t.radius);
     };
+    auto visit_cell = [&](int i, int j, auto&& visit) {
+      const std::size_t c = static_cast<std::size_t>(j) * fast_nx_ + i;
+      for (std::uint32_t e = home_start[c]; e < home_start[c + 1]; ++e) visit(home_list[e]);
+    };
     auto for_ring = [&](int ci, int cj, int k, auto&& visit) {
+      const int i0 = std::max(ci - k, 0), i1 = std::min(ci + k, fast_nx_ - 1);
       for (int j = std::max(cj - k, 0); j <= std::min(cj + k, fast_ny_ - 1); ++j) {
-        const bool edge_row = j == cj - k || j == cj + k;
-        for (int i = std::max(ci - k, 0); i <= std::min(ci + k, fast_nx_ - 1); ++i) {
-          if (!edge_row && i != ci - k && i != ci + k) continue;
-          const std::size_t c = static_cast<std::size_t>(j) * fast_nx_ + i;
-          for (std::uint32_t e = home_start[c]; e < home_start[c + 1]; ++e) visit(home_list[e]);
+        if (j == cj - k || j == cj + k) {
+          for (int i = i0; i <= i1; ++i) visit_cell(i, j, visit);
+        } else {
+          if (ci - k >= 0) visit_cell(ci - k, j, visit);
+          if (k > 0 && ci + k < fast_nx_) visit_cell(ci + k, j, visit);
         }
       }
+    };
+    auto for_square = [&](int ci, int cj, int k, auto&& visit) {
+      for (int j = std::max(cj - k, 0); j <= std::min(cj + k, fast_ny_ - 1); ++j)
+        for (int i = std::max(ci - k, 0); i <= std::min(ci + k, fast_nx_ - 1); ++i)
+          visit_cell(i, j, visit);
     };
 
     fast_start_.assign(cells + 1, 0);
@@ -558,14 +568,13 @@ class CylinderForest {
         gathered.clear();
         gathered_lower.clear();
         double u = std::numeric_limits<double>::infinity();
-        for (int k = 0; k <= reach; ++k)
-          for_ring(ci, cj, k, [&](std::uint32_t t) {
-            const double lo = lower(fast_trunks_[t], cell);
-            if (lo > u0) return;
-            gathered.push_back(t);
-            gathered_lower.push_back(lo);
-            u = std::min(u, upper(fast_trunks_[t], cell));
-          });
+        for_square(ci, cj, reach, [&](std::uint32_t t) {
+          const double lo = lower(fast_trunks_[t], cell);
+          if (lo > u0) return;
+          gathered.push_back(t);
+          gathered_lower.push_back(lo);
+          u = std::min(u, upper(fast_trunks_[t], cell));
+        });
         // Cell filter, then the union of the subcell filters (each subcell's U over the
         // cell's survivors is exact: the trunk attaining it survives the cell filter).
         kept.clear();
