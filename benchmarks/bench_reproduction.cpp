@@ -2,6 +2,11 @@
 // every variant on the same seeds, for each preset, S_max and tracking model.
 //
 //   bench_reproduction [--seeds N] [--jobs J] [--csv FILE] [--md FILE] [--cells all|paper]
+//                      [--lambda-a W1,W2,...]
+//
+// --cells dense-2 (or sparse-3, ...) runs one modelled-tracking cell.
+// --lambda-a replaces the four variants by the full method at each listed J_ea weight
+// (lambda_a; 0 is the "without J_ea" variant): the sensitivity study of docs/reproduction.md.
 //
 // Writes one CSV row per flight and a Markdown summary (docs/reproduction.md is made from
 // it). Progress goes to stderr. Deterministic for given seeds except the planning times,
@@ -26,8 +31,9 @@
 namespace {
 
 struct Variant {
-  const char* name;
+  std::string name;
   bool use_speed_cost, use_acceleration_cost, fixed_step;
+  double acceleration_weight = -1;  ///< lambda_a when >= 0, else the planner's default
 };
 const Variant kVariants[] = {{"full", true, true, false},
                              {"without J_ea", true, false, false},
@@ -62,6 +68,8 @@ Row fly_one(const Cell& cell, const Variant& variant, std::uint64_t seed) {
   params.planner.v_max = cell.s_max;
   if (!variant.use_speed_cost) params.planner.weights.speed = 0.0;
   if (!variant.use_acceleration_cost) params.planner.weights.acceleration = 0.0;
+  if (variant.acceleration_weight >= 0)
+    params.planner.weights.acceleration = variant.acceleration_weight;
   params.fixed_step_extension = variant.fixed_step;
   params.tracker.perfect = cell.perfect_tracking;
   const understory::FlightResult r =
@@ -93,6 +101,7 @@ double median(std::vector<double> v) {
 int main(int argc, char** argv) {
   int seeds = 50, jobs = 2;
   std::string csv_path = "reproduction.csv", md_path = "reproduction_tables.md", cells_arg = "all";
+  std::vector<Variant> variants(std::begin(kVariants), std::end(kVariants));
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--seeds"))
       seeds = std::atoi(argv[i + 1]);
@@ -104,7 +113,25 @@ int main(int argc, char** argv) {
       md_path = argv[i + 1];
     else if (!std::strcmp(argv[i], "--cells"))
       cells_arg = argv[i + 1];
-    else {
+    else if (!std::strcmp(argv[i], "--lambda-a")) {
+      variants.clear();
+      for (const char* c = argv[i + 1]; *c;) {
+        char* end = nullptr;
+        const double w = std::strtod(c, &end);
+        if (end == c || !(w >= 0) || !std::isfinite(w)) {
+          std::fprintf(stderr, "--lambda-a: a comma-separated list of weights >= 0\n");
+          return 2;
+        }
+        char name[64];
+        std::snprintf(name, sizeof(name), "lambda_a = %g", w);
+        variants.push_back({name, true, true, false, w});
+        c = *end == ',' ? end + 1 : end;
+        if (*end != ',' && *end != '\0') {
+          std::fprintf(stderr, "--lambda-a: a comma-separated list of weights >= 0\n");
+          return 2;
+        }
+      }
+    } else {
       std::fprintf(stderr, "unknown option %s\n", argv[i]);
       return 2;
     }
@@ -120,6 +147,16 @@ int main(int argc, char** argv) {
     cells.push_back({"dense", 3.0, true});
     cells.push_back({"sparse", 2.0, true});
     cells.push_back({"sparse", 3.0, true});
+  } else if (cells_arg != "paper") {
+    // One modelled-tracking cell: dense-2, dense-3, sparse-2 or sparse-3.
+    const std::size_t dash = cells_arg.find('-');
+    const std::string preset = cells_arg.substr(0, dash);
+    const double s_max = dash == std::string::npos ? 0.0 : std::atof(cells_arg.c_str() + dash + 1);
+    if ((preset != "dense" && preset != "sparse") || !(s_max > 0)) {
+      std::fprintf(stderr, "--cells: all, paper, or <dense|sparse>-<S_max>, e.g. dense-2\n");
+      return 2;
+    }
+    cells = {{preset == "dense" ? "dense" : "sparse", s_max, false}};
   }
   struct Job {
     const Cell* cell;
@@ -128,7 +165,7 @@ int main(int argc, char** argv) {
   };
   std::vector<Job> work;
   for (const auto& c : cells)
-    for (const auto& v : kVariants)
+    for (const auto& v : variants)
       for (int s = 1; s <= seeds; ++s) work.push_back({&c, &v, static_cast<std::uint64_t>(s)});
   std::vector<Row> rows(work.size());
   std::atomic<std::size_t> next{0}, done{0};
@@ -176,7 +213,7 @@ int main(int argc, char** argv) {
           "(ms) | Success | Min clearance (m) | Speed near / far (m/s) | Cruise speed near / far "
           "(m/s) |\n"
           "|---|---|---|---|---|---|---|---|---|\n";
-    for (const auto& v : kVariants) {
+    for (const auto& v : variants) {
       std::vector<double> len, time, smooth, near, far, cruise_near, cruise_far, plan_med, plan_p99;
       int ok = 0, total = 0;
       double min_clear = INFINITY;
@@ -204,9 +241,9 @@ int main(int argc, char** argv) {
       std::snprintf(line, sizeof(line),
                     "| %s | %.1f | %.1f | %.1f | %.2f / %.2f | %d/%d (%.0f%%) | %.3f | %.2f / %.2f "
                     "| %.2f / %.2f |\n",
-                    v.name, mean(len), mean(time), mean(smooth), median(plan_med), median(plan_p99),
-                    ok, total, 100.0 * ok / std::max(total, 1), min_clear, mean(near), mean(far),
-                    mean(cruise_near), mean(cruise_far));
+                    v.name.c_str(), mean(len), mean(time), mean(smooth), median(plan_med),
+                    median(plan_p99), ok, total, 100.0 * ok / std::max(total, 1), min_clear,
+                    mean(near), mean(far), mean(cruise_near), mean(cruise_far));
       md << line;
     }
     md << "\n";
