@@ -284,6 +284,9 @@ TEST_CASE("invalid parameters are reported, not used", "[optim][lbfgs]") {
   p.wolfe = p.armijo;
   CHECK(Lbfgs<double>(p).minimize(f, x).status == LbfgsStatus::invalid_parameters);
   p = {};
+  p.weak_wolfe = 1;
+  CHECK(Lbfgs<double>(p).minimize(f, x).status == LbfgsStatus::invalid_parameters);
+  p = {};
   p.gradient_tolerance = -1;
   CHECK(Lbfgs<double>(p).minimize(f, x).status == LbfgsStatus::invalid_parameters);
   p = {};
@@ -567,11 +570,11 @@ TEMPLATE_TEST_CASE("the first line search uses the tighter curvature constant fi
   };
   for (LineSearch ls : kLineSearches) {
     for (bool tight : {true, false}) {
-      INFO(understory::to_string(ls) << (tight ? ", first_wolfe 0.1" : ", first_wolfe 0.9"));
+      INFO(understory::to_string(ls) << (tight ? ", first_wolfe 0.1" : ", first_wolfe off"));
       LbfgsParameters<TestType> p;
       p.line_search = ls;
       p.gradient_tolerance = TestType(1e-4);
-      if (!tight) p.first_wolfe = p.wolfe;
+      if (!tight) p.first_wolfe = ls == LineSearch::more_thuente ? p.wolfe : p.weak_wolfe;
       Lbfgs<TestType> solver(p);
       V x(2), g0(2), x1(2), g1(2);
       x << TestType(3), TestType(0);

@@ -59,10 +59,10 @@ constexpr const char* to_string(LbfgsStatus status) {
   return "unknown";
 }
 
-/// Solver parameters. Tolerances, Armijo/Wolfe constants and step bounds are LBFGSpp and
+/// Solver parameters. Tolerances, the Armijo constant and step bounds are LBFGSpp and
 /// liblbfgs defaults, so results compare directly, and the 40-trial line-search budget is
 /// liblbfgs'; memory is 8 (theirs: 6) and the plateau test is on (theirs: off) because the
-/// planner runs on a budget.
+/// planner runs on a budget. The curvature constants differ from theirs (0.9), see below.
 template <typename Scalar = double>
 struct LbfgsParameters {
   int memory = 8;  ///< curvature pairs kept, >= 1
@@ -81,14 +81,22 @@ struct LbfgsParameters {
   int max_line_search_trials = 40;  ///< trial points per line search (evaluations, minus trials
                                     ///< that round to the start), >= 1
   Scalar armijo = Scalar(1e-4);     ///< c1, sufficient decrease, in (0, 1/2]
-  Scalar wolfe = Scalar(0.9);       ///< c2, curvature, in (armijo, 1)
-  /// c2 of the first line search only, in (armijo, 1); wolfe to disable. Its direction is -g
-  /// and its first trial a unit-length guess with no curvature behind it, and the pair it
-  /// produces sets the scaling gamma = s'y / y'y of every later step until newer pairs arrive.
-  /// 0.1 is the value Nocedal & Wright (sec. 3.1) give for directions that are not
-  /// quasi-Newton (nonlinear CG); 0.9 is theirs for quasi-Newton steps, kept below.
-  /// Restarts keep `wolfe`: they follow a failed search, usually at the rounding floor, where
-  /// a tight search spends trials on differences f cannot resolve (docs/optimizer.md).
+  /// c2 of the strong-Wolfe (More-Thuente) search, in (armijo, 1), for every search after the
+  /// first. At 0.9999 a unit quasi-Newton step with sufficient decrease is kept unless |phi'|
+  /// did not shrink; at 0.9 (LBFGSpp, liblbfgs) the search refines it until |phi'| drops by
+  /// 10%, which on the planner's cost buys no progress: voxel field 180 -> 141 evaluations per
+  /// plan, 97 -> 99/100 successes; MGH 1768 -> 1745 evaluations (docs/optimizer.md).
+  Scalar wolfe = Scalar(0.9999);
+  /// c2 of the weak-Wolfe (Lewis-Overton) search, in (armijo, 1). Stays 0.9: from 0.95 up the
+  /// float Watson problem ends line_search_failed at |g| 2.7e-4 > 1e-4 (tests/optim/test_mgh).
+  Scalar weak_wolfe = Scalar(0.9);
+  /// c2 of the first line search only (either search), in (armijo, 1); wolfe or weak_wolfe
+  /// to disable. Its direction is -g and its first trial a unit-length guess with no
+  /// curvature behind it, and the pair it produces sets the scaling gamma = s'y / y'y of every
+  /// later step until newer pairs arrive. 0.1 is the value Nocedal & Wright (sec. 3.1) give
+  /// for directions that are not quasi-Newton (nonlinear CG). Restarts keep wolfe or
+  /// weak_wolfe: they follow a failed search, usually at the rounding floor, where a tight
+  /// search spends trials on differences f cannot resolve (docs/optimizer.md).
   Scalar first_wolfe = Scalar(0.1);
   Scalar min_step = Scalar(1e-20);  ///< line-search step bounds, 0 < min_step < max_step
   Scalar max_step = Scalar(1e20);
@@ -108,8 +116,9 @@ struct LbfgsParameters {
     return memory >= 1 && gradient_tolerance >= Scalar(0) && relative_tolerance >= Scalar(0) &&
            past >= 0 && delta >= Scalar(0) && max_iterations >= 1 && max_line_search_trials >= 1 &&
            armijo > Scalar(0) && armijo <= Scalar(0.5) && wolfe > armijo && wolfe < Scalar(1) &&
-           first_wolfe > armijo && first_wolfe < Scalar(1) && min_step > Scalar(0) &&
-           max_step > min_step && curvature_epsilon >= Scalar(0) && value_noise >= Scalar(0) &&
+           weak_wolfe > armijo && weak_wolfe < Scalar(1) && first_wolfe > armijo &&
+           first_wolfe < Scalar(1) && min_step > Scalar(0) && max_step > min_step &&
+           curvature_epsilon >= Scalar(0) && value_noise >= Scalar(0) &&
            max_stalled_iterations >= 1 && std::isfinite(max_step);
   }
 };
@@ -183,7 +192,6 @@ class Lbfgs {
 
     LineSearchSettings<Scalar> ls;
     ls.armijo = params_.armijo;
-    ls.wolfe = params_.wolfe;
     ls.min_step = params_.min_step;
     ls.max_step = params_.max_step;
     ls.max_trials = params_.max_line_search_trials;
@@ -212,7 +220,9 @@ class Lbfgs {
         continue;
       }
       step = std::max(ls.min_step, std::min(ls.max_step, step));
-      ls.wolfe = result.iterations == 0 ? params_.first_wolfe : params_.wolfe;
+      ls.wolfe = result.iterations == 0                            ? params_.first_wolfe
+                 : params_.line_search == LineSearch::more_thuente ? params_.wolfe
+                                                                   : params_.weak_wolfe;
       x_previous_ = x;
       grad_previous_ = grad_;
       const Scalar f_previous = fx;
