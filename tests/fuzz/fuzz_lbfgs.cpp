@@ -59,7 +59,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     p.gradient_tolerance = value(in, 0.0, 1e-3, 4);
     p.relative_tolerance = value(in, 0.0, 1e-3, 4);
     p.armijo = value(in, 1e-6, 0.5, 4);
-    p.wolfe = value(in, 0.1, 0.99, 4);
+    p.wolfe = value(in, 0.1, 0.99999, 4);
+    p.weak_wolfe = value(in, 0.1, 0.99, 4);
+    p.first_wolfe = value(in, 1e-3, 0.99, 4);
     p.max_line_search_trials = in.ConsumeIntegralInRange<int>(0, 40);
     p.min_step = value(in, 1e-30, 1e-10, 4);
     p.max_step = value(in, 1e-5, 1e20, 4);
