@@ -41,16 +41,27 @@ class CollisionCost {
     if (gradient.cols() != n) return std::numeric_limits<Scalar>::quiet_NaN();
     const detail::FreeRange free = detail::free_range(n, params);
     Scalar cost = Scalar(0);
+    for (Eigen::Index i = 3; i + 1 < n; ++i)
+      cost += point_term(field, q, i, dt, params, free, gradient, gradient_scale);
+    return cost;
+  }
+
+  /// Control point i's term (field read at params.start_time + (i - 1) dt); adds its scaled
+  /// gradient to column i if it is free. TotalCost calls this inside its knot pass.
+  template <typename Field>
+  UNDERSTORY_COST_INLINE static Scalar point_term(const Field& field,
+                                                  const ControlPoints<Scalar, 3>& q, Eigen::Index i,
+                                                  Scalar dt, const CostParams<Scalar>& params,
+                                                  const detail::FreeRange& free,
+                                                  ControlPoints<Scalar, 3>& gradient,
+                                                  Scalar gradient_scale) {
     Vector3<Scalar> grad_d;
-    for (Eigen::Index i = 3; i + 1 < n; ++i) {
-      const Vector3<Scalar> p = q.col(i);
-      const Scalar d =
-          field_distance_at<Scalar>(field, p, detail::knot_field_time(params, i, dt), &grad_d);
-      Scalar d_penalty;
-      cost += detail::threshold_penalty(d, params.collision_distance, &d_penalty);
-      if (d_penalty != Scalar(0) && free.contains(i))
-        gradient.col(i) += (gradient_scale * d_penalty) * grad_d;
-    }
+    const Scalar d = field_distance_at<Scalar>(field, Vector3<Scalar>(q.col(i)),
+                                               detail::knot_field_time(params, i, dt), &grad_d);
+    Scalar d_penalty;
+    const Scalar cost = detail::threshold_penalty(d, params.collision_distance, &d_penalty);
+    if (d_penalty != Scalar(0) && free.contains(i))
+      gradient.col(i) += (gradient_scale * d_penalty) * grad_d;
     return cost;
   }
 };

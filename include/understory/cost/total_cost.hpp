@@ -51,18 +51,16 @@ class TotalCost {
     // One pass over knots 1..n-2: the knot's p, v, a once; J_d's A_{i-1} = a_i; from knot 3 on
     // J_c at q_i and one field query at p_i (with the Hessian where J_e needs it) shared by
     // J_e and J_ea; one scatter of the summed knot adjoint.
-    Vector3<Scalar> g, g_c;
+    Vector3<Scalar> g;
     Matrix3<Scalar> h;
     for (Eigen::Index i = 1; i + 1 < n; ++i) {
       const detail::Knot<Scalar> knot = detail::knot_at(q, i, scale);
       detail::KnotAdjoint<Scalar> adj;
       terms.feasibility += detail::limit_penalty(knot.a, params_.a_max, w.feasibility, adj.d_a);
       if (i >= 3) {
+        terms.collision +=
+            CollisionCost<Scalar>::point_term(field, q, i, dt, params_, all, gradient, w.collision);
         const Scalar t = detail::knot_field_time(params_, i, dt);
-        const Scalar d_c = field_distance_at<Scalar>(field, Vector3<Scalar>(q.col(i)), t, &g_c);
-        Scalar d_penalty_c;
-        terms.collision += detail::threshold_penalty(d_c, params_.collision_distance, &d_penalty_c);
-        if (d_penalty_c != Scalar(0)) gradient.col(i) += (w.collision * d_penalty_c) * g_c;
         const Scalar d =
             detail::distance_with_hessian_at(field, knot.p, t, params_.speed_distance, g, h);
         terms.speed += SpeedCost<Scalar>::knot_term(knot, params_, d, g, h, w.speed, adj);
