@@ -65,6 +65,11 @@ TEST_CASE("robust alloc: a CylinderForest grid beyond max_bytes is refused befor
   CHECK(built(Eigen::Vector3d(1, 0, 1), nullptr) == Approx(-0.2));
   tight.max_bytes = 0.0;
   CHECK(CylinderForest<double>(small, tight).status() == Status::invalid_parameters);
+  // validate_forest reports an unusable limit itself (it used to pass it to the constructor).
+  CHECK(understory::validate_forest(small, tight) == Status::invalid_parameters);
+  tight.max_bytes = std::numeric_limits<double>::quiet_NaN();
+  CHECK(understory::validate_forest(small, tight) == Status::invalid_parameters);
+  CHECK(understory::validate_forest(small, CylinderForest<double>::Params{}) == Status::success);
 }
 
 TEST_CASE("robust alloc: an A* box whose buffers exceed max_bytes is refused with a message",

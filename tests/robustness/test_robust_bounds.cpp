@@ -126,6 +126,32 @@ TEST_CASE("robust bounds: a plan whose fit has thousands of points ends within i
   CHECK(check_plan(r, forest.trunks(), std::nullopt, start, p).error == "");
 }
 
+TEST_CASE("robust bounds: a_max above its floor whose profile still exceeds kMaxKnots is named",
+          "[robustness][bounds]") {
+  // check_params' a_max floor (0.00114 m/s^2 at the defaults) is necessary, not sufficient:
+  // from 1 m/s toward a stop 3.5 m away the profile ramps by 0.7 a_max dt per extension
+  // segment and needs more than kMaxKnots points. plan() names it, at once, without a
+  // trajectory.
+  const CylinderForest<double> forest(small_forest());
+  PlannerParams p;
+  p.a_max = 0.0012;
+  REQUIRE(why(p).empty());
+  p.a_max = 0.0011;
+  REQUIRE_FALSE(why(p).empty());
+  p.a_max = 0.0012;
+  Planner planner(p);
+  State<double> start = at(Eigen::Vector3d(0, 0, 1));
+  start.velocity = Eigen::Vector3d(1, 0, 0);
+  const auto t0 = std::chrono::steady_clock::now();
+  const PlanResult r = planner.plan(forest, start, Eigen::Vector3d(3.5, 0, 1));
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  INFO(understory::to_string(r.status) << ": " << r.message);
+  CHECK(r.status == Status::invalid_parameters);
+  CHECK(r.message.find("a_max") != std::string::npos);
+  CHECK_FALSE(r.trajectory.valid());
+  CHECK(wall < 1.0);  // not a timing claim: only that it did not run on
+}
+
 TEST_CASE("robust bounds: the cancel flag stops plan() from another thread",
           "[robustness][bounds][budget]") {
   const CylinderForest<double> forest(small_forest());
@@ -156,6 +182,62 @@ TEST_CASE("robust bounds: the cancel flag stops plan() from another thread",
     planner.set_cancel_flag(nullptr);
     CHECK(planner.plan(forest, at(Eigen::Vector3d(0, 0, 1)), Eigen::Vector3d(6, 0, 1)).status ==
           Status::success);
+  }
+}
+
+namespace {
+// The forest, with the cancel flag raised at query number `trigger` (0: never); counts the
+// queries made after it.
+struct TriggeringField {
+  const CylinderForest<double>* forest;
+  std::atomic<bool>* cancel;
+  long trigger = 0;
+  mutable long queries = 0;
+  mutable long after_trigger = 0;
+  double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* g) const {
+    ++queries;
+    if (trigger > 0 && queries > trigger) ++after_trigger;
+    if (queries == trigger) cancel->store(true);
+    return (*forest)(p, g);
+  }
+};
+}  // namespace
+
+TEST_CASE("robust bounds: a stop inside one large cost evaluation comes within 16 queries",
+          "[robustness][bounds][budget]") {
+  // a_max = 0.01 m/s^2 toward 30 m: ~2,800 control points, so one cost evaluation asks the
+  // field ~2,800 times. The deadline used to be read only between evaluations, so a stop
+  // that came during one ran on for the rest of it (6,040 late queries in bench_budget).
+  // Every query now polls it (Deadline::kPollPeriod = 16). The plan is deterministic, so a
+  // first, unstopped run tells which query numbers fall inside the optimisation.
+  const CylinderForest<double> forest(small_forest());
+  std::atomic<bool> cancel{false};
+  PlannerParams p;
+  p.a_max = 0.01;
+  p.time_budget = 60.0;
+  const State<double> start = at(Eigen::Vector3d(0, 0, 1));
+  const Eigen::Vector3d goal(30, 0, 1);
+  Planner planner(p);
+  planner.set_cancel_flag(&cancel);
+  TriggeringField probe{&forest, &cancel};
+  const PlanResult full = planner.plan(probe, start, goal);
+  REQUIRE(full.status == Status::success);
+  const auto& q = full.field_queries;
+  const long before = static_cast<long>(q.start + q.astar + q.key_waypoints + q.extension);
+  INFO("queries by stage: before the optimisation " << before << ", optimisation "
+                                                    << q.optimisation);
+  REQUIRE(q.optimisation > 20000);  // several evaluations of thousands of points
+  for (const double fraction : {0.1, 0.37, 0.5, 0.83}) {
+    cancel = false;
+    TriggeringField field{&forest, &cancel};
+    field.trigger = before + static_cast<long>(fraction * static_cast<double>(q.optimisation));
+    const PlanResult r = planner.plan(field, start, goal);
+    INFO("trigger at optimisation query " << field.trigger - before << ": "
+                                          << understory::to_string(r.status) << ", "
+                                          << field.after_trigger << " queries after the flag");
+    CHECK(r.status == Status::cancelled);
+    CHECK_FALSE(r.trajectory.valid());
+    CHECK(field.after_trigger <= static_cast<long>(understory::Deadline::kPollPeriod));
   }
 }
 

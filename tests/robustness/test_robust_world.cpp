@@ -278,6 +278,42 @@ TEST_CASE("robust generate_forest: forests beyond max_bytes or the placement gri
   ForestParams nan_limit;
   nan_limit.max_bytes = kNaN;
   CHECK(validate(nan_limit) == Status::non_finite_input);
+  // placement_area_m2 called on its own with a region validate() refuses: NaN at once (it
+  // looped over 1.6e11 cells of the 20 km region, and its int cell counts overflowed).
+  CHECK(std::isnan(placement_area_m2(wide, s, g)));
+  CHECK(std::isnan(placement_area_m2(thin, s, g)));
+  ForestParams nan_region;
+  nan_region.region_max.x() = kNaN;
+  CHECK(std::isnan(placement_area_m2(nan_region, s, g)));
+  CHECK(std::isnan(placement_area_m2(ForestParams{}, V3(kNaN, 0, 0), g)));
+  CHECK(placement_area_m2(ForestParams{}, s, g) > 0.0);
+}
+
+TEST_CASE("robust generate_forest: the dart-throwing budget is bounded in time",
+          "[robustness][generate]") {
+  // A jammed forest (more trunks asked for than fit at min_spacing) rejects every dart
+  // until the budget runs out: max_attempts_per_trunk x target darts, each tens of ns.
+  // INT_MAX per trunk made that hours; the product is bounded by kMaxDartAttempts.
+  const V3 s(0, 0, 1), g(36, 1, 3);
+  ForestParams p;
+  p.max_attempts_per_trunk = std::numeric_limits<int>::max();
+  Status status = Status::success;
+  const char* why = forest_params_problem(p, &status);
+  INFO((why ? why : "(null)"));
+  CHECK(status == Status::invalid_parameters);
+  CHECK((why != nullptr && std::string(why).find("max_attempts_per_trunk") != std::string::npos));
+  CHECK(generate_forest(p, s, g).empty());
+  CHECK(dart_attempts_bound(p) > kMaxDartAttempts);
+  // The default forest is far inside the bound, and a jammed one within it ends: 10,000
+  // trunks/ha at 1.5 m spacing asks ~9,700 trunks of which ~500 fit.
+  CHECK(dart_attempts_bound(ForestParams{}) < 1e6);
+  ForestParams jammed;
+  jammed.density_per_ha = 1e5;
+  jammed.max_attempts_per_trunk = 10;
+  REQUIRE(forest_params_problem(jammed) == nullptr);
+  const auto trunks = generate_forest(jammed, s, g);
+  CHECK(trunks.size() > 100);
+  CHECK(static_cast<double>(trunks.size()) < 0.2 * 1e5 * placement_area_m2(jammed, s, g) / 1e4);
 }
 
 TEST_CASE("robust DepthCamera::scan: bad parameters and inputs", "[robustness][camera]") {

@@ -11,6 +11,7 @@
 #include <limits>
 #include <new>
 #include <optional>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -115,6 +116,14 @@ struct ForestLimits {
   static constexpr double max_cell_size = 1e4;
 };
 
+namespace detail {
+template <typename Params, typename = void>
+struct has_max_bytes : std::false_type {};
+template <typename Params>
+struct has_max_bytes<Params, std::void_t<decltype(std::declval<const Params&>().max_bytes)>>
+    : std::true_type {};
+}  // namespace detail
+
 /// Null when a trunk list and forest parameters are usable, else what is wrong, naming the
 /// parameter and its valid range. Statuses: see validate_forest.
 template <typename Scalar, typename Params>
@@ -136,6 +145,10 @@ const char* forest_problem(const std::vector<Trunk<Scalar>>& trunks, const Param
     return fail(Status::invalid_parameters, "max_distance must be > 0 m (+inf allowed)");
   if (params.ground_height && !(std::abs(*params.ground_height) <= Scalar(L::max_coordinate)))
     return fail(Status::invalid_parameters, "|ground_height| must be <= 1e9 m");
+  if constexpr (detail::has_max_bytes<Params>::value) {
+    if (!(params.max_bytes > 0.0 && std::isfinite(params.max_bytes)))
+      return fail(Status::invalid_parameters, "max_bytes must be > 0 and finite");
+  }
   for (const Trunk<Scalar>& t : trunks) {
     if (!isfinite(t.center.x()) || !isfinite(t.center.y()) || !isfinite(t.radius) ||
         !isfinite(t.base) || !isfinite(t.top))
@@ -157,8 +170,11 @@ const char* forest_problem(const std::vector<Trunk<Scalar>>& trunks, const Param
 
 /// Status of a trunk list and forest parameters: invalid_parameters for a radius <= 0 or
 /// outside ForestLimits, top < base, cell_size outside [1e-3, 1e4] m, max_distance <= 0,
-/// coordinates beyond 1e9 m; non_finite_input for NaN/inf anywhere (max_distance may be
-/// +inf).
+/// coordinates beyond 1e9 m, max_bytes (where Params has it) <= 0 or not finite;
+/// non_finite_input for NaN/inf anywhere (max_distance may be +inf). Whether the hash grid
+/// fits in max_bytes depends on the grid's layout, which only the constructor computes (in
+/// O(N), before it allocates): a forest that passes here can still be refused there, with
+/// status() invalid_parameters and a message that says what to change.
 template <typename Scalar, typename Params>
 Status validate_forest(const std::vector<Trunk<Scalar>>& trunks, const Params& params) {
   Status s = Status::success;
@@ -199,11 +215,6 @@ class CylinderForest {
   explicit CylinderForest(std::vector<Trunk<Scalar>> trunks, Params params = {})
       : trunks_(std::move(trunks)), params_(params) {
     if (const char* why = forest_problem(trunks_, params_, &status_)) message_ = why;
-    if (status_ == Status::success &&
-        !(params_.max_bytes > 0.0 && std::isfinite(params_.max_bytes))) {
-      status_ = Status::invalid_parameters;
-      message_ = "max_bytes must be > 0 and finite";
-    }
     if (status_ != Status::success) {
       make_empty();
       return;

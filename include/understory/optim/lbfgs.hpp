@@ -219,7 +219,9 @@ class Lbfgs {
   /// and returning false stops with status cancelled. `deadline` is read (Deadline::expired)
   /// before every evaluation, line-search trials included: on expiry the status is
   /// deadline_exceeded (or cancelled, for its flag) and x the best point evaluated; expired
-  /// before the first evaluation, x is untouched and f not evaluated.
+  /// before the first evaluation, x is untouched and f not evaluated. An objective may poll
+  /// the same deadline itself and return NaN once it has expired (the planner's does, once
+  /// per field query): that ends as deadline_exceeded (or cancelled), not non_finite_input.
   template <typename Objective, typename Callback>
   LbfgsResult<Scalar> minimize(Objective&& f, VectorX& x, Callback&& progress,
                                const Deadline& deadline = no_deadline()) {
@@ -246,7 +248,9 @@ class Lbfgs {
     result.evaluations = 1;
     result.f = fx;
     if (!std::isfinite(fx) || !grad_.allFinite()) {
-      result.status = LbfgsStatus::non_finite_input;
+      // An objective that polls the deadline itself may end an evaluation early with NaN
+      // (the planner's does): then the deadline, not the input, is what happened.
+      result.status = expired_now(watch) ? stop_status() : LbfgsStatus::non_finite_input;
       return result;
     }
     Scalar gnorm = grad_.norm();
@@ -284,7 +288,7 @@ class Lbfgs {
       if (!(grad_.dot(direction_) < Scalar(0))) {
         // Rounding made the quasi-Newton direction non-descent: restart.
         if (steepest) {
-          result.status = LbfgsStatus::line_search_failed;
+          result.status = expired_now(watch) ? stop_status() : LbfgsStatus::line_search_failed;
           break;
         }
         stored = 0;
@@ -328,7 +332,7 @@ class Lbfgs {
           steepest = true;
           continue;
         }
-        result.status = LbfgsStatus::line_search_failed;
+        result.status = expired_now(watch) ? stop_status() : LbfgsStatus::line_search_failed;
         break;
       }
       ++result.iterations;
@@ -415,6 +419,12 @@ class Lbfgs {
   // First trial step along -grad_ when no curvature is known: a unit-length move, 1 / |g|_2.
   // grad_ is nonzero here (the gradient test has failed).
   Scalar steepest_step() const { return Scalar(1) / grad_.norm(); }
+
+  // True when the deadline has already been seen expired (by this solver or by an objective
+  // that polls it): reads no clock, so it never turns a finished run into a late one.
+  static bool expired_now(const Deadline* watch) {
+    return watch != nullptr && watch->state() != DeadlineState::running;
+  }
 
   bool gradient_converged(Scalar gnorm, const VectorX& x) const {
     return gnorm <= std::max(params_.gradient_tolerance, params_.relative_tolerance * x.norm());

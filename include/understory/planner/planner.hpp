@@ -17,6 +17,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <new>
 #include <string>
 #include <vector>
@@ -46,32 +47,52 @@ namespace detail {
 /// the exact and the finite-difference Hessian is the field's, as without the shift.
 /// A time-aware field is forwarded as time-aware (with its Hessian overload only when it has
 /// one, and its lower bound); the static overloads exist only when the field has them.
+///
+/// Every query first polls `deadline` (Deadline::poll: one clock read per kPollPeriod
+/// queries). Once it has expired the field is not asked again: the query returns NaN (value,
+/// gradient and Hessian), so one cost evaluation of thousands of control points stops within
+/// kPollPeriod queries of the deadline instead of finishing. The optimiser then sees a
+/// non-finite value and the expired deadline, and plan() discards the candidate.
 template <typename Field>
 struct LocalFrameField {
   const Field& field;
   Eigen::Vector3d origin;
+  const Deadline* deadline = nullptr;  ///< null: never polled
+
+  bool stopped() const { return deadline != nullptr && deadline->poll(); }
+  static double stopped_value(Eigen::Vector3d* gradient, Eigen::Matrix3d* hessian = nullptr) {
+    constexpr double nan = std::numeric_limits<double>::quiet_NaN();
+    if (gradient != nullptr) gradient->setConstant(nan);
+    if (hessian != nullptr) hessian->setConstant(nan);
+    return nan;
+  }
 
   template <typename F = Field, std::enable_if_t<is_distance_field_v<F, double>, int> = 0>
   double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
+    if (stopped()) return stopped_value(gradient);
     return field_distance<double>(field, Eigen::Vector3d(p + origin), gradient);
   }
   template <typename F = Field, std::enable_if_t<has_hessian_v<F, double>, int> = 0>
   double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* gradient,
                     Eigen::Matrix3d* hessian) const {
+    if (stopped()) return stopped_value(gradient, hessian);
     return field_distance_hessian<double>(field, Eigen::Vector3d(p + origin), gradient, hessian);
   }
   template <typename F = Field, std::enable_if_t<is_time_aware_field_v<F, double>, int> = 0>
   double operator()(const Eigen::Vector3d& p, double t, Eigen::Vector3d* gradient) const {
+    if (stopped()) return stopped_value(gradient);
     return field_distance_at<double>(field, Eigen::Vector3d(p + origin), t, gradient);
   }
   template <typename F = Field, std::enable_if_t<has_time_hessian_v<F, double>, int> = 0>
   double operator()(const Eigen::Vector3d& p, double t, Eigen::Vector3d* gradient,
                     Eigen::Matrix3d* hessian) const {
+    if (stopped()) return stopped_value(gradient, hessian);
     return field_distance_hessian_at<double>(field, Eigen::Vector3d(p + origin), t, gradient,
                                              hessian);
   }
   template <typename F = Field, std::enable_if_t<is_time_aware_field_v<F, double>, int> = 0>
   double lower_bound(const Eigen::Vector3d& p, double t0, double t1) const {
+    if (stopped()) return stopped_value(nullptr);
     return field_lower_bound<double>(field, Eigen::Vector3d(p + origin), t0, t1);
   }
 };
@@ -164,7 +185,9 @@ struct PlanResult {
   int solver_evaluations = 0;  ///< cost evaluations, summed over retries
   FieldQueries field_queries;  ///< calls of the caller's field, by stage
   LbfgsStatus solver_status = LbfgsStatus::max_iterations;
-  CostBreakdown<double> cost{};   ///< at the returned trajectory
+  /// At the returned trajectory. NaN terms when the time budget ran out while it was being
+  /// evaluated (after the post-check had passed: the trajectory is still valid).
+  CostBreakdown<double> cost{};
   int retries = 0;                ///< post-check retries used
   int dt_shrinks = 0;             ///< erratum 3 knot-spacing reductions
   double min_clearance = 0.0;     ///< over the post-check samples (m)
@@ -221,8 +244,13 @@ class Planner {
   }
 
   /// Most knots a trajectory may have: bounds the fit (a banded QR, O(knots)), the cost
-  /// evaluations and the post-check. check_params keeps a_max and s_min high enough that a
-  /// plan over the horizon needs far fewer; a plan that would need more is invalid_parameters.
+  /// evaluations and the post-check. check_params refuses a_max and s_min below floors under
+  /// which even the easiest plan over the horizon (from rest to rest) would need more. The
+  /// floors are necessary, not sufficient: the speed profile ramps by 0.7 a_max dt per
+  /// extension segment, so a low a_max with a fast start or a near stop can still need more
+  /// knots (a_max 4x the floor, 1 m/s toward a stop 3.5 m away: 4,781), and that plan() ends
+  /// with invalid_parameters and a message naming a_max and dt (at the default horizon and
+  /// dt, 8x the floor needed at most 2,901 knots over starts of 0-2 m/s and goals 3.5-100 m).
   static constexpr std::size_t kMaxKnots = 10000;
   /// Most dt attempts of erratum 3: log(min_dt_fraction) / log(dt_shrink) <= this.
   static constexpr int kMaxDtAttempts = 200;
@@ -338,7 +366,8 @@ class Planner {
              ": raise resolution or lower horizon, box_margin or the z band";
     const double min_dt = p.dt * p.min_dt_fraction;
     // From rest to rest over the horizon at the speed profile's ramp 0.7 a_max takes
-    // 2 sqrt(horizon / (0.7 a_max min_dt^2)) knots; keep that within kMaxKnots / 4.
+    // 2 sqrt(horizon / (0.7 a_max min_dt^2)) knots; keep that within kMaxKnots / 4. A
+    // necessary floor only (kMaxKnots): plan() still names a profile that exceeds kMaxKnots.
     const double a_floor =
         64.0 * p.horizon / (0.7 * min_dt * min_dt * double(kMaxKnots * kMaxKnots));
     if (!(p.a_max >= a_floor))
@@ -631,12 +660,15 @@ class Planner {
                           fmt(params_.check_step) + " s) so that duration / check_step <= 1e7");
       if (check.collision_free && check.within_limits && check.within_speed_limit) {
         r.trajectory = std::move(candidate);
-        ControlPoints<double, 3> unused;
-        unused.resizeLike(r.trajectory.control_points());
-        unused.setZero();
+        // The breakdown is a report, not part of the verdict: under the same deadline (polled
+        // per query), so a long trajectory cannot overrun the budget here; if it expires, the
+        // breakdown reads NaN and the checked trajectory is still returned.
         counted.count = &queries.final_cost;
+        const detail::LocalFrameField<decltype(counted)> polled{counted, Eigen::Vector3d::Zero(),
+                                                                &deadline};
         TotalCost<double>(cost_params)
-            .evaluate(counted, r.trajectory.control_points(), r.trajectory.dt(), unused, &r.cost);
+            .evaluate(polled, r.trajectory.control_points(), r.trajectory.dt(), work_gradient_,
+                      &r.cost);
         return finish(Status::success, "ok");
       }
       if (!check.collision_free) {
@@ -797,7 +829,7 @@ class Planner {
     }
     memory_valid_ = true;
     memory_origin_ = origin;
-    const detail::LocalFrameField<Field> local_field{field, origin};
+    const detail::LocalFrameField<Field> local_field{field, origin, &deadline};
     auto free_block = [&]() { return work_points_.middleCols(first, free_count); };
     resize_buffer(offsets_, 3, free_count);
     offsets_ = free_block();
@@ -814,8 +846,11 @@ class Planner {
       } else {
         free_block() = Eigen::Map<const Eigen::Matrix3Xd>(y.data(), 3, free_count);
       }
-      const double f =
-          cost.evaluate(local_field, work_points_, dt, work_gradient_, nullptr, &memory_);
+      double f = cost.evaluate(local_field, work_points_, dt, work_gradient_, nullptr, &memory_);
+      // Expired during this evaluation: some queries were not made, so f is not the cost
+      // (the NaN of a skipped query can vanish in a term's comparisons). Say so with NaN; the
+      // solver reads the deadline next and stops (state() is sticky and reads no clock).
+      if (deadline.state() != DeadlineState::running) f = std::numeric_limits<double>::quiet_NaN();
       if (precondition) {
         grad.resize(3 * free_count);  // sized by the solver already: no allocation
         precond_.solve_l(work_gradient_.col(first).data(), grad.data());

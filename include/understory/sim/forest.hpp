@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <new>
 #include <optional>
 #include <random>
@@ -41,6 +42,7 @@ struct ForestParams {
   double trunk_top = 10.0;                     ///< z of every trunk's top (m)
   std::uint64_t seed = 1;                      ///< seed of std::mt19937_64
   /// Dart-throwing budget: give up after max_attempts_per_trunk * target count rejections.
+  /// The product is bounded by kMaxDartAttempts (validate).
   int max_attempts_per_trunk = 1000;
   /// Largest memory (bytes) generate_forest may allocate (forest_bytes: the trunks of the
   /// target count and the dart grid), 1 GiB. A larger forest is invalid_parameters with a
@@ -83,6 +85,20 @@ inline double placement_cells(const ForestParams& p) {
 /// placement_area_m2). Beyond it the area's loop runs for minutes and its cell counts
 /// overflow int.
 constexpr double kMaxPlacementCells = 4e8;
+
+/// Most darts generate_forest may throw (max_attempts_per_trunk x the largest target count,
+/// dart_attempts_bound): 2e8, seconds at tens of ns a dart. A jammed forest (more trunks asked
+/// for than fit at min_spacing) rejects darts until this budget runs out, so it bounds the
+/// running time whatever the parameters.
+constexpr double kMaxDartAttempts = 2e8;
+
+/// Upper bound of the darts generate_forest throws for p: max_attempts_per_trunk times the
+/// largest target count (density times the whole region). Counted in double: no overflow.
+inline double dart_attempts_bound(const ForestParams& p) {
+  const Eigen::Vector2d extent = p.region_max - p.region_min;
+  const double target = std::ceil(std::max(p.density_per_ha, 0.0) * extent.x() * extent.y() / 1e4);
+  return double(p.max_attempts_per_trunk) * target;
+}
 
 /// Upper bound (bytes) of what generate_forest allocates for p: the trunks of the largest
 /// target count, density times the whole region (the clear discs only lower it), and the dart
@@ -130,6 +146,11 @@ inline const char* forest_params_problem(const ForestParams& p, Status* status =
     return fail(bad,
                 "the forest needs more than ForestParams::max_bytes (forest_bytes: its trunks and "
                 "dart grid): lower density_per_ha or the region, raise min_spacing or max_bytes");
+  if (!(dart_attempts_bound(p) <= kMaxDartAttempts))
+    return fail(bad,
+                "max_attempts_per_trunk x the target trunk count exceeds 2e8 darts "
+                "(kMaxDartAttempts, seconds of dart throwing): lower max_attempts_per_trunk, "
+                "density_per_ha or the region");
   if (status) *status = Status::success;
   return nullptr;
 }
@@ -154,10 +175,17 @@ inline bool outside_clear_discs(const Eigen::Vector2d& c, double r, double clear
 /// Area (m^2) of the placement rectangle outside both clear discs, by the midpoint rule on a
 /// 0.05 m grid (error well under 1% for discs of radius >= 1 m). The target trunk count is
 /// density * this area; a disc is cleared of trunk *centres* within clear_radius + radius_max.
+/// NaN, at once, for a region that is not finite and ordered or has more than
+/// kMaxPlacementCells cells, or a non-finite start or goal (its running time is the cell
+/// count).
 inline double placement_area_m2(const ForestParams& p, const Eigen::Vector3d& start,
                                 const Eigen::Vector3d& goal) {
   const double h = 0.05;
   const Eigen::Vector2d extent = p.region_max - p.region_min;
+  if (!p.region_min.allFinite() || !p.region_max.allFinite() || !(extent.array() > 0.0).all() ||
+      !(placement_cells(p) <= kMaxPlacementCells) || !start.head<2>().allFinite() ||
+      !goal.head<2>().allFinite() || !std::isfinite(p.radius_max) || !std::isfinite(p.clear_radius))
+    return std::numeric_limits<double>::quiet_NaN();
   const int nx = static_cast<int>(std::ceil(extent.x() / h));
   const int ny = static_cast<int>(std::ceil(extent.y() / h));
   const double hx = extent.x() / nx, hy = extent.y() / ny;
