@@ -117,6 +117,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   field.x_hi = field.x_lo + in.ConsumeFloatingPointInRange<double>(0.05, 4.0);
   if (in.ConsumeIntegral<std::uint8_t>() < 64) field.defect = 0;
 
+  // Half the inputs query every sample (field_lipschitz 0); the others certify samples from
+  // the 1-Lipschitz bound, which a NaN patch breaks unseen where the bound certifies (the
+  // field contract; found by a 300 s run in session 7). Drawn last, so that the earlier
+  // bytes of the corpus decode as before.
+  const bool query_every_sample = in.ConsumeBool();
+  if (query_every_sample) p.field_lipschitz = 0.0;
   Planner planner(p);
   const auto t0 = std::chrono::steady_clock::now();
   const PlanResult r = planner.plan(field, start, goal);
@@ -138,8 +144,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         to_string(r.status));
   else if (!finite_input)
     UNDERSTORY_FUZZ_ASSERT(r.status == Status::non_finite_input, to_string(r.status));
-  if (r.status == Status::success && field.defect >= 1 && field.defect <= 3) {
-    // A success under NaN/inf patches never touched them at the post-check samples.
+  if (r.status == Status::success && field.defect >= 1 && field.defect <= 3 && query_every_sample) {
+    // A success under NaN/inf patches never touched them at the post-check samples (every
+    // sample is queried when field_lipschitz is 0).
     const double duration = r.trajectory.duration();
     for (double t = 0; t <= duration; t += p.check_step)
       UNDERSTORY_FUZZ_ASSERT(std::isfinite(field(r.trajectory.position(t), nullptr)), "");

@@ -84,7 +84,8 @@ struct PlannerParams {
   /// infers free nodes from it, the back end skips queries whose cost terms it proves zero
   /// and the post-check certifies samples without a query (docs/planner.md, "Field queries").
   /// Results are those of querying everywhere for any field within the bound; 0 queries
-  /// every node, knot and sample.
+  /// every node, knot and sample. A field that breaks the bound (NaN or a jump in a patch) is
+  /// not asked where the bound certifies clearance: use 0 for a field you cannot vouch for.
   double field_lipschitz = 1.0;
   /// Back end on y = L^T x, L L^T = J_s's Hessian + Planner::kPreconditionerShift I
   /// (cost/jerk_preconditioner.hpp): about 5x fewer cost evaluations and field queries per
