@@ -165,9 +165,46 @@ TEST_CASE("EsdfMap: a small change recomputes only its neighbourhood", "[map][es
   CHECK(esdf.last_update().seeds >= 4);  // the hit and the voxels it occludes
   CHECK(esdf.last_update().columns > 0);
   CHECK(esdf.last_update().columns <= 26 * 11);
+  // Only the parts of the lines within reach are rerun: of each x row at most the seeds'
+  // span (the hit and the 3 voxels it occludes, along x) plus 2 x 2 (reach - 1) voxels of
+  // input, not whole rows of 100; of the z columns at most their 20 voxels.
+  const auto& u = esdf.last_update();
+  CHECK(u.rows > 0);
+  CHECK(u.x_voxels <= u.rows * (4 + 4 * 4));
+  CHECK(u.y_voxels > 0);
+  CHECK(u.y_voxels < 100 * u.columns);
+  CHECK(u.z_voxels > 0);
+  CHECK(u.z_voxels <= u.columns * 20);
   CHECK(esdf.voxel_distance(Eigen::Vector3i(50, 50, 10)) == Approx(-0.1f));
   CHECK(esdf.voxel_distance(Eigen::Vector3i(50, 53, 10)) ==
         Approx(0.1f * std::sqrt(5.0f)));  // to (51, 51, 10)
+}
+
+TEST_CASE("EsdfMap: updates stay exact for scattered single-voxel changes in long lines",
+          "[map][esdf]") {
+  // Lines longer than the tiles (32 lines) and than 4 reaches, changes far apart in one line
+  // (one range per line covers both), and in neighbouring lines of different ranges.
+  OccupancyMap::Params p = window_params();
+  p.size = Eigen::Vector3i(75, 9, 26);
+  OccupancyMap map(p);
+  EsdfMap::Params ep;
+  ep.max_distance = 0.35;
+  EsdfMap esdf(map, ep);
+  esdf.update();
+  std::mt19937_64 rng(4242);
+  std::uniform_int_distribution<int> x(0, 74), y(0, 8), z(0, 25), state(0, 3), count(1, 12);
+  for (int step = 0; step < 12; ++step) {
+    for (int k = count(rng); k > 0; --k)
+      map.set_state(Eigen::Vector3i(x(rng), y(rng), z(rng)), static_cast<VoxelState>(state(rng)));
+    if (step % 4 == 3) {  // a line of voxels along x with a gap: two far ranges in its rows
+      const int yy = y(rng), zz = z(rng);
+      map.set_state(Eigen::Vector3i(2, yy, zz), VoxelState::occupied);
+      map.set_state(Eigen::Vector3i(71, yy, zz), VoxelState::occupied);
+    }
+    esdf.update();
+    REQUIRE_FALSE(esdf.last_update().full);
+    require_exact(map, esdf, step);
+  }
 }
 
 TEST_CASE("EsdfMap: the gradient and Hessian are those of the trilinear interpolant",

@@ -61,18 +61,23 @@ class EsdfMap {
   /// Update statistics: how much work the last update() did.
   struct UpdateStats {
     std::size_t seeds = 0;     ///< voxels whose obstacle flag changed, or exposed by a recenter
-    std::size_t rows = 0;      ///< x lines rerun (whole)
+    std::size_t rows = 0;      ///< x lines rerun (in parts)
+    std::size_t x_voxels = 0;  ///< voxels of x line parts rerun
     std::size_t y_voxels = 0;  ///< voxels of y line parts rerun
-    std::size_t columns = 0;   ///< z lines rerun (whole)
+    std::size_t columns = 0;   ///< z lines rerun (in parts)
+    std::size_t z_voxels = 0;  ///< voxels of z line parts rerun
     bool full = false;         ///< the whole window was recomputed
   };
 
   static double bytes_for(const Eigen::Vector3i& size) {
     if ((size.array() < 1).any()) return 0.0;
     // Per voxel: x-pass and y-pass results (int32), distance (float), obstacle and mark
-    // (bytes), seed list (uint32); per line: flags (byte) and lists (uint32).
+    // (bytes), seed list (uint32); per x row its seeds' range (2 int32) and a list entry,
+    // per y line and per z column the range of changed inputs (2 int32); the tiles.
     const double nx = size.x(), ny = size.y(), nz = size.z();
-    return nx * ny * nz * (4 + 4 + 4 + 1 + 1 + 4) + (ny * nz + nx * nz + nx * ny) * 5;
+    const double longest = std::max({nx, ny, nz});
+    return nx * ny * nz * (4 + 4 + 4 + 1 + 1 + 4) + ny * nz * 12 + nx * nz * 8 + nx * ny * 8 + ny +
+           nz + longest * (4 + std::min<double>(nx, kTileLines) * 5 + 2 * (4 + 4 + 8 + 8));
   }
 
   /// The field of `map` (which must outlive it), sized to its window. Every buffer is
@@ -103,11 +108,15 @@ class EsdfMap {
       // std::vector keeps its former (empty) state on a failed growth; drop what was sized.
       size_ = Eigen::Vector3i::Zero();
       for (auto* v : {&root_, &distance_}) std::vector<float>().swap(*v);
-      for (auto* v : {&x_pass_, &y_pass_, &line_}) std::vector<std::int32_t>().swap(*v);
       for (auto* v :
-           {&obstacle_, &mark_, &row_flag_, &y_line_flag_, &column_flag_, &line_obstacle_})
+           {&x_pass_, &y_pass_, &line_, &x_lo_, &x_hi_, &y_lo_, &y_hi_, &z_lo_, &z_hi_, &tile_})
+        std::vector<std::int32_t>().swap(*v);
+      for (auto* v : {&obstacle_, &mark_, &slab_flag_, &column_row_flag_, &tile_obstacle_})
         std::vector<std::uint8_t>().swap(*v);
-      for (auto* v : {&seeds_, &rows_, &y_lines_, &columns_}) std::vector<std::uint32_t>().swap(*v);
+      for (auto* v : {&seeds_, &rows_}) std::vector<std::uint32_t>().swap(*v);
+      std::vector<int>().swap(site_);
+      std::vector<std::int32_t>().swap(site_g_);
+      for (auto* v : {&site_num_, &site_den_}) std::vector<std::int64_t>().swap(*v);
       status_ = Status::invalid_parameters;
       message_ = "EsdfMap: allocating the window's buffers failed: shrink the map";
       return;
@@ -138,16 +147,24 @@ class EsdfMap {
     const std::size_t nx = static_cast<std::size_t>(size_.x()),
                       ny = static_cast<std::size_t>(size_.y()),
                       nz = static_cast<std::size_t>(size_.z());
-    row_flag_.assign(ny * nz, 0);
-    y_line_flag_.assign(nx * nz, 0);
-    column_flag_.assign(nx * ny, 0);
+    x_lo_.assign(ny * nz, kClean);
+    x_hi_.assign(ny * nz, kClean);
     rows_.reserve(ny * nz);
-    y_lines_.reserve(nx * nz);
-    columns_.reserve(nx * ny);
+    y_lo_.assign(nx * nz, kClean);
+    y_hi_.assign(nx * nz, kClean);
+    slab_flag_.assign(nz, 0);
+    z_lo_.assign(nx * ny, kClean);
+    z_hi_.assign(nx * ny, -1);
+    column_row_flag_.assign(ny, 0);
     const std::size_t longest = std::max({nx, ny, nz, std::size_t(1)});
     line_.assign(longest, 0);
-    line_obstacle_.assign(longest, 0);
-    if (n > 0) edt_.reserve(size_, resolution_);
+    const std::size_t tile = std::min(nx, static_cast<std::size_t>(kTileLines)) * longest;
+    tile_.assign(tile, 0);
+    tile_obstacle_.assign(tile, 0);
+    site_.assign(2 * longest, 0);  // capped_line: one envelope per kind
+    site_g_.assign(2 * longest, 0);
+    site_num_.assign(2 * longest, 0);
+    site_den_.assign(2 * longest, 1);
   }
 
  public:
@@ -347,8 +364,10 @@ class EsdfMap {
                                                       : params_.max_distance;
   }
 
-  static constexpr std::uint8_t kSeed = 1;   // the voxel's obstacle flag changed
-  static constexpr std::uint8_t kXDone = 2;  // its x-pass result changed (y pass to rerun)
+  static constexpr std::uint8_t kSeed = 1;  // the voxel's obstacle flag changed
+  // y lines, z columns: at most this many neighbouring lines are gathered into one tile.
+  static constexpr int kTileLines = 32;
+  static constexpr std::int32_t kClean = std::numeric_limits<std::int32_t>::max();
 
   void add_seed(std::size_t i) {
     if (mark_[i] & kSeed) return;
@@ -363,34 +382,219 @@ class EsdfMap {
     for (int x = 0; x < size_.x(); ++x) out[x] = std::min(out[x], cap_);
   }
 
-  // y pass of the y line (x, z) on [lo, hi], written to line_ (index y - lo).
-  void y_pass_part(int x, int z, int lo, int hi) {
-    const std::size_t stride = static_cast<std::size_t>(size_.x());
-    const std::size_t base = index(x, 0, z);
-    for (int y = lo; y <= hi; ++y) {
-      const std::size_t i = base + static_cast<std::size_t>(y) * stride;
-      line_[static_cast<std::size_t>(y - lo)] = x_pass_[i];
-      line_obstacle_[static_cast<std::size_t>(y - lo)] = obstacle_[i];
+  // The 1-D pass of the y and z passes on one gathered line of n capped squared distances,
+  // in place for the outputs out_lo .. out_hi: f[q] = min(cap, min over p of (q - p)^2 + g(p)),
+  // g(p) = f[p] for voxels of q's kind and 0 for the other kind's. Only sites below the cap take
+  // part (a value at the cap cannot lower anything below it), and of the other kind only the voxels
+  // next to one of q's kind (the nearest voxel of a run is one of its ends). A line far from
+  // obstacles costs one scan. Exact: the lower envelope of each kind's parabolas in integers (F&H,
+  // as detail::SignedEdt), both kinds built in one scan and read in another.
+  void capped_line(std::int32_t* f, const std::uint8_t* occ, int n, int out_lo, int out_hi) {
+    const std::int32_t cap = cap_;
+    const std::size_t half = site_.size() / 2;
+    Envelope kinds[2] = {{site_.data(), site_g_.data(), site_num_.data(), site_den_.data(), -1},
+                         {site_.data() + half, site_g_.data() + half, site_num_.data() + half,
+                          site_den_.data() + half, -1}};
+    for (int q = 0; q < n; ++q) {
+      const int o = occ[q];  // 0 or 1
+      const std::int32_t fq = f[q];
+      if (fq < cap) kinds[o].push(q, fq);
+      const bool border = (q > 0 && occ[q - 1] != o) || (q + 1 < n && occ[q + 1] != o);
+      if (border) kinds[1 - o].push(q, 0);
     }
-    edt_.transform_line(line_.data(), line_obstacle_.data(), hi - lo + 1);
+    const int r = reach_ - 1;
+    for (int o = 0; o < 2; ++o) {
+      const Envelope& e = kinds[o];
+      if (e.top < 0) continue;  // no site: this kind's outputs stay at the cap
+      // Parabola j is lowest for q in (z_j, z_{j+1}] (F&H): q > z_{j+1} iff q den > num. No
+      // output farther than r from every site can change (it is at the cap).
+      int j = 0;
+      const int last = std::min(out_hi, e.site[e.top] + r);
+      for (int q = std::max(out_lo, e.site[0] - r); q <= last; ++q) {
+        while (j<e.top&& static_cast<std::int64_t>(q) * e.den[j + 1]> e.num[j + 1]) ++j;
+        const std::int32_t d = q - e.site[j];
+        const std::int32_t value = std::min(cap, d * d + e.g[j]);
+        f[q] = occ[q] == o ? value : f[q];
+      }
+    }
   }
 
-  // z pass of the column (x, y), written as signed metres into distance_.
-  void z_pass_column(int x, int y) {
-    const std::size_t stride = static_cast<std::size_t>(size_.x()) * size_.y();
-    const std::size_t base = index(x, y, 0);
-    const int nz = size_.z();
-    for (int z = 0; z < nz; ++z) {
-      const std::size_t i = base + static_cast<std::size_t>(z) * stride;
-      line_[static_cast<std::size_t>(z)] = y_pass_[i];
-      line_obstacle_[static_cast<std::size_t>(z)] = obstacle_[i];
+  // One kind's lower envelope of parabolas (q - site)^2 + g, sites pushed in increasing order;
+  // the boundaries z[k] = num[k] / den[k] (den > 0) kept as exact fractions (F&H in integers:
+  // the intersection (a_q - a_p) / (2 (q - p)), a = g + site^2, compared by cross products).
+  struct Envelope {
+    int* site;
+    std::int32_t* g;
+    std::int64_t* num;
+    std::int64_t* den;
+    int top;  // index of the last parabola, -1 when empty
+    void push(int q, std::int32_t gq) {
+      const std::int64_t a_q = static_cast<std::int64_t>(gq) + static_cast<std::int64_t>(q) * q;
+      std::int64_t s_num = 0, s_den = 1;
+      while (top >= 0) {
+        const std::int64_t v = site[top];
+        s_num = a_q - (static_cast<std::int64_t>(g[top]) + v * v);
+        s_den = 2 * (q - v);
+        // Pop parabola top if the new one overtakes it before its interval starts.
+        if (top > 0 && s_num * den[top] <= num[top] * s_den) {
+          --top;
+        } else {
+          break;
+        }
+      }
+      ++top;
+      site[top] = q;
+      g[top] = gq;
+      num[top] = s_num;  // unused for the first (its interval starts at -inf)
+      den[top] = s_den;
     }
-    edt_.transform_line(line_.data(), line_obstacle_.data(), nz);
-    for (int z = 0; z < nz; ++z) {
-      const std::size_t i = base + static_cast<std::size_t>(z) * stride;
-      const float d = root_[static_cast<std::size_t>(line_[static_cast<std::size_t>(z)])];
-      distance_[i] = line_obstacle_[static_cast<std::size_t>(z)] ? -d : d;
+  };
+
+  // Reruns the y pass on the y lines x0 .. x1 - 1 of slab z for the outputs within reach of
+  // the changed inputs [lo, hi]: gathered as a tile (contiguous x runs of each row), each line
+  // transformed, the outputs that changed (or whose voxel is a seed) written back and their
+  // z columns marked.
+  void rerun_y_tile(int z, int x0, int x1, int lo, int hi) {
+    const int r = reach_ - 1, ny = size_.y();
+    const int a = std::max(0, lo - r), b = std::min(ny - 1, hi + r);    // outputs
+    const int from = std::max(0, a - r), to = std::min(ny - 1, b + r);  // inputs
+    const int len = to - from + 1, width = x1 - x0;
+    const std::size_t ulen = static_cast<std::size_t>(len);
+    std::int32_t* const tile = tile_.data();
+    std::uint8_t* const tile_obstacle = tile_obstacle_.data();
+    for (int y = from; y <= to; ++y) {
+      const std::size_t i = index(x0, y, z);
+      const std::int32_t* src = x_pass_.data() + i;
+      const std::uint8_t* osrc = obstacle_.data() + i;
+      const std::size_t q = static_cast<std::size_t>(y - from);
+      for (int x = 0; x < width; ++x) {
+        tile[static_cast<std::size_t>(x) * ulen + q] = src[x];
+        tile_obstacle[static_cast<std::size_t>(x) * ulen + q] = osrc[x];
+      }
     }
+    for (int x = 0; x < width; ++x)
+      capped_line(tile + static_cast<std::size_t>(x) * ulen,
+                  tile_obstacle + static_cast<std::size_t>(x) * ulen, len, a - from, b - from);
+    stats_.y_voxels += static_cast<std::size_t>(width) * ulen;
+    const std::size_t unx = static_cast<std::size_t>(size_.x());
+    for (int y = a; y <= b; ++y) {
+      const std::size_t i = index(x0, y, z);
+      std::int32_t* dst = y_pass_.data() + i;
+      const std::uint8_t* mark = mark_.data() + i;
+      const std::size_t q = static_cast<std::size_t>(y - from);
+      const std::size_t column = static_cast<std::size_t>(y) * unx + static_cast<std::size_t>(x0);
+      std::int32_t* z_lo = z_lo_.data() + column;
+      std::int32_t* z_hi = z_hi_.data() + column;
+      bool any = false;
+      for (int x = 0; x < width; ++x) {
+        const std::int32_t value = tile[static_cast<std::size_t>(x) * ulen + q];
+        if (value == dst[x] && !(mark[x] & kSeed)) continue;
+        dst[x] = value;
+        // z_lo is kClean (above any z) for an unmarked column, z_hi then below any z.
+        z_lo[x] = std::min(z_lo[x], z);
+        z_hi[x] = std::max(z_hi[x], z);
+        any = true;
+      }
+      if (any) column_row_flag_[static_cast<std::size_t>(y)] = 1;
+    }
+  }
+
+  // Reruns the z pass on the columns x0 .. x1 - 1 of row y for the outputs within reach of
+  // the changed inputs [lo, hi], written as signed metres into distance_.
+  void rerun_z_tile(int y, int x0, int x1, int lo, int hi) {
+    const int r = reach_ - 1, nz = size_.z();
+    const int a = std::max(0, lo - r), b = std::min(nz - 1, hi + r);    // outputs
+    const int from = std::max(0, a - r), to = std::min(nz - 1, b + r);  // inputs
+    const int len = to - from + 1, width = x1 - x0;
+    const std::size_t ulen = static_cast<std::size_t>(len);
+    std::int32_t* const tile = tile_.data();
+    std::uint8_t* const tile_obstacle = tile_obstacle_.data();
+    for (int z = from; z <= to; ++z) {
+      const std::size_t i = index(x0, y, z);
+      const std::int32_t* src = y_pass_.data() + i;
+      const std::uint8_t* osrc = obstacle_.data() + i;
+      const std::size_t q = static_cast<std::size_t>(z - from);
+      for (int x = 0; x < width; ++x) {
+        tile[static_cast<std::size_t>(x) * ulen + q] = src[x];
+        tile_obstacle[static_cast<std::size_t>(x) * ulen + q] = osrc[x];
+      }
+    }
+    for (int x = 0; x < width; ++x)
+      capped_line(tile + static_cast<std::size_t>(x) * ulen,
+                  tile_obstacle + static_cast<std::size_t>(x) * ulen, len, a - from, b - from);
+    const float* const root = root_.data();
+    for (int z = a; z <= b; ++z) {
+      float* dst = distance_.data() + index(x0, y, z);
+      const std::size_t q = static_cast<std::size_t>(z - from);
+      for (int x = 0; x < width; ++x) {
+        const std::size_t t = static_cast<std::size_t>(x) * ulen + q;
+        const float d = root[static_cast<std::size_t>(tile[t])];
+        dst[x] = tile_obstacle[t] ? -d : d;
+      }
+    }
+    stats_.columns += static_cast<std::size_t>(width);
+    stats_.z_voxels += static_cast<std::size_t>(width) * ulen;
+  }
+
+  // The y pass on every y line with a changed input (y_lo_ / y_hi_), slab by slab, runs of
+  // neighbouring lines as one tile; the z pass on every marked column, row by row, likewise.
+  void run_y_and_z_passes() {
+    const int nx = size_.x(), ny = size_.y(), nz = size_.z();
+    const std::size_t unx = static_cast<std::size_t>(nx);
+    for (int z = 0; z < nz; ++z) {
+      if (!slab_flag_[static_cast<std::size_t>(z)]) continue;
+      slab_flag_[static_cast<std::size_t>(z)] = 0;
+      std::int32_t* lo = y_lo_.data() + static_cast<std::size_t>(z) * unx;
+      std::int32_t* hi = y_hi_.data() + static_cast<std::size_t>(z) * unx;
+      for (int x = 0; x < nx;) {
+        if (lo[x] == kClean) {
+          ++x;
+          continue;
+        }
+        const int x0 = x;
+        int a = lo[x0], b = hi[x0];
+        for (; x < nx && x - x0 < kTileLines && lo[x] != kClean; ++x) {
+          a = std::min(a, lo[x]);
+          b = std::max(b, hi[x]);
+          lo[x] = kClean;
+        }
+        rerun_y_tile(z, x0, x, a, b);
+      }
+    }
+    for (int y = 0; y < ny; ++y) {
+      if (!column_row_flag_[static_cast<std::size_t>(y)]) continue;
+      column_row_flag_[static_cast<std::size_t>(y)] = 0;
+      std::int32_t* lo = z_lo_.data() + static_cast<std::size_t>(y) * unx;
+      std::int32_t* hi = z_hi_.data() + static_cast<std::size_t>(y) * unx;
+      for (int x = 0; x < nx;) {
+        if (lo[x] == kClean) {
+          ++x;
+          continue;
+        }
+        const int x0 = x;
+        int a = lo[x0], b = hi[x0];
+        for (; x < nx && x - x0 < kTileLines && lo[x] != kClean; ++x) {
+          a = std::min(a, lo[x]);
+          b = std::max(b, hi[x]);
+          lo[x] = kClean;
+          hi[x] = -1;
+        }
+        rerun_z_tile(y, x0, x, a, b);
+      }
+    }
+  }
+
+  // Marks output y of y line (x, z) as changed (its y pass reruns).
+  void mark_y(int x, int y, int z) {
+    const std::size_t line = static_cast<std::size_t>(x) +
+                             static_cast<std::size_t>(size_.x()) * static_cast<std::size_t>(z);
+    if (y_lo_[line] == kClean) {
+      y_lo_[line] = y_hi_[line] = y;
+    } else {
+      y_lo_[line] = std::min(y_lo_[line], y);
+      y_hi_[line] = std::max(y_hi_[line], y);
+    }
+    slab_flag_[static_cast<std::size_t>(z)] = 1;
   }
 
   void recompute_full() {
@@ -401,17 +605,18 @@ class EsdfMap {
     for (std::size_t row = 0; row < static_cast<std::size_t>(ny) * nz; ++row)
       x_pass_row(row, x_pass_.data() + row * static_cast<std::size_t>(nx));
     for (int z = 0; z < nz; ++z)
-      for (int x = 0; x < nx; ++x) {
-        y_pass_part(x, z, 0, ny - 1);
-        const std::size_t base = index(x, 0, z);
-        for (int y = 0; y < ny; ++y)
-          y_pass_[base + static_cast<std::size_t>(y) * nx] = line_[static_cast<std::size_t>(y)];
-      }
+      for (int x = 0; x < nx; x += kTileLines)
+        rerun_y_tile(z, x, std::min(nx, x + kTileLines), 0, ny - 1);
     for (int y = 0; y < ny; ++y)
-      for (int x = 0; x < nx; ++x) z_pass_column(x, y);
+      for (int x = 0; x < nx; x += kTileLines)
+        rerun_z_tile(y, x, std::min(nx, x + kTileLines), 0, nz - 1);
+    std::fill(z_lo_.begin(), z_lo_.end(), kClean);
+    std::fill(z_hi_.begin(), z_hi_.end(), -1);
+    std::fill(column_row_flag_.begin(), column_row_flag_.end(), std::uint8_t(0));
     for (const std::uint32_t i : seeds_) mark_[i] = 0;
     seeds_.clear();
     built_ = true;
+    stats_ = UpdateStats{};
     stats_.full = true;
   }
 
@@ -447,98 +652,47 @@ class EsdfMap {
   }
 
   void run_passes() {
-    const int nx = size_.x(), ny = size_.y(), nz = size_.z();
+    const int nx = size_.x(), ny = size_.y();
     const std::size_t unx = static_cast<std::size_t>(nx);
     stats_.seeds = seeds_.size();
-    // x pass: whole rows that hold a seed; outputs that changed (or seeds) go on.
+    // x pass: on the rows that hold a seed, the outputs within reach of the seeds; outputs
+    // that changed (or seeds) go on.
     for (const std::uint32_t i : seeds_) {
       const std::size_t row = i / unx;
-      if (!row_flag_[row]) {
-        row_flag_[row] = 1;
+      const int x = static_cast<int>(i - row * unx);
+      if (x_lo_[row] == kClean) {
+        x_lo_[row] = x_hi_[row] = x;
         rows_.push_back(static_cast<std::uint32_t>(row));
+      } else {
+        x_lo_[row] = std::min(x_lo_[row], x);
+        x_hi_[row] = std::max(x_hi_[row], x);
       }
     }
+    const int r = reach_ - 1;
     for (const std::uint32_t row : rows_) {
-      row_flag_[row] = 0;
-      x_pass_row(row, line_.data());
+      const int a = std::max(0, x_lo_[row] - r), b = std::min(nx - 1, x_hi_[row] + r);  // outputs
+      const int from = std::max(0, a - r), to = std::min(nx - 1, b + r);                // inputs
+      x_lo_[row] = kClean;
+      const std::size_t base = static_cast<std::size_t>(row) * unx;
+      std::int32_t* const line = line_.data();
+      detail::SignedEdt<double>::scan_line(obstacle_.data() + base + from, line, to - from + 1);
       const int y = static_cast<int>(row % static_cast<std::size_t>(ny)),
                 z = static_cast<int>(row / static_cast<std::size_t>(ny));
-      std::int32_t* stored = x_pass_.data() + row * unx;
-      const std::uint8_t* mark = mark_.data() + row * unx;
-      for (int x = 0; x < nx; ++x) {
-        if (line_[static_cast<std::size_t>(x)] == stored[x] && !(mark[x] & kSeed)) continue;
-        stored[x] = line_[static_cast<std::size_t>(x)];
-        mark_[row * unx + static_cast<std::size_t>(x)] |= kXDone;
-        const std::size_t y_line = static_cast<std::size_t>(x) + unx * static_cast<std::size_t>(z);
-        if (!y_line_flag_[y_line]) {
-          y_line_flag_[y_line] = 1;
-          y_lines_.push_back(static_cast<std::uint32_t>(y_line));
-        }
+      std::int32_t* stored = x_pass_.data() + base;
+      const std::uint8_t* mark = mark_.data() + base;
+      for (int x = a; x <= b; ++x) {
+        const std::int32_t value = std::min(line[x - from], cap_);
+        if (value == stored[x] && !(mark[x] & kSeed)) continue;
+        stored[x] = value;
+        mark_y(x, y, z);
       }
-      (void)y;
+      stats_.x_voxels += static_cast<std::size_t>(to - from + 1);
     }
     stats_.rows = rows_.size();
     rows_.clear();
-    // y pass: on each y line, the parts within reach of a changed input.
-    const int r = reach_ - 1;  // outputs within r of a changed input can change
-    for (const std::uint32_t y_line : y_lines_) {
-      y_line_flag_[y_line] = 0;
-      const int x = static_cast<int>(y_line % unx), z = static_cast<int>(y_line / unx);
-      const std::size_t base = index(x, 0, z);
-      int a = -1, b = -1;  // current part [a, b] of outputs to rerun
-      for (int y = 0; y <= ny; ++y) {
-        bool dirty = false;
-        if (y < ny) {
-          std::uint8_t& m = mark_[base + static_cast<std::size_t>(y) * unx];
-          dirty = (m & kXDone) != 0;
-          m = static_cast<std::uint8_t>(m & ~kXDone);
-        }
-        if (dirty && a >= 0 && y - r <= b + 1) {
-          b = std::min(ny - 1, y + r);
-          continue;
-        }
-        if (a >= 0 && (dirty || y == ny)) {
-          rerun_y_part(x, z, a, b);
-          a = -1;
-        }
-        if (dirty) {
-          a = std::max(0, y - r);
-          b = std::min(ny - 1, y + r);
-        }
-      }
-    }
-    y_lines_.clear();
-    // z pass: whole columns with a changed input.
-    for (const std::uint32_t column : columns_) {
-      column_flag_[column] = 0;
-      z_pass_column(static_cast<int>(column % unx), static_cast<int>(column / unx));
-    }
-    stats_.columns = columns_.size();
-    columns_.clear();
+    run_y_and_z_passes();
     for (const std::uint32_t i : seeds_) mark_[i] = 0;
     seeds_.clear();
-    (void)nz;
-  }
-
-  // Reruns the y pass for outputs [a, b] of line (x, z), reading inputs within reach.
-  void rerun_y_part(int x, int z, int a, int b) {
-    const int r = reach_ - 1, ny = size_.y();
-    const int lo = std::max(0, a - r), hi = std::min(ny - 1, b + r);
-    y_pass_part(x, z, lo, hi);
-    stats_.y_voxels += static_cast<std::size_t>(hi - lo + 1);
-    const std::size_t unx = static_cast<std::size_t>(size_.x());
-    const std::size_t base = index(x, 0, z);
-    for (int y = a; y <= b; ++y) {
-      const std::size_t i = base + static_cast<std::size_t>(y) * unx;
-      const std::int32_t v = line_[static_cast<std::size_t>(y - lo)];
-      if (v == y_pass_[i] && !(mark_[i] & kSeed)) continue;
-      y_pass_[i] = v;
-      const std::size_t column = static_cast<std::size_t>(x) + unx * static_cast<std::size_t>(y);
-      if (!column_flag_[column]) {
-        column_flag_[column] = 1;
-        columns_.push_back(static_cast<std::uint32_t>(column));
-      }
-    }
   }
 
   // Shifts a window-shaped array so that new element (i,j,k) = old element (i,j,k) + shift,
@@ -589,13 +743,20 @@ class EsdfMap {
   std::vector<std::int32_t> x_pass_;    // squared distance along x to the other kind, capped
   std::vector<std::int32_t> y_pass_;    // ... after the y pass (the xy-plane EDT), capped
   std::vector<std::uint8_t> obstacle_;  // 1 = obstacle under the policy
-  std::vector<std::uint8_t> mark_;      // kSeed | kXDone during an update, else 0
+  std::vector<std::uint8_t> mark_;      // kSeed during an update, else 0
   std::vector<std::uint32_t> seeds_;
-  std::vector<std::uint8_t> row_flag_, y_line_flag_, column_flag_;
-  std::vector<std::uint32_t> rows_, y_lines_, columns_;
-  std::vector<std::int32_t> line_;  // one gathered line
-  std::vector<std::uint8_t> line_obstacle_;
-  detail::SignedEdt<double> edt_;
+  std::vector<std::int32_t> x_lo_, x_hi_;      // per x row (y, z): seeds (kClean if none)
+  std::vector<std::uint32_t> rows_;            // the rows with seeds
+  std::vector<std::int32_t> y_lo_, y_hi_;      // per y line (x, z): changed inputs, kClean if none
+  std::vector<std::uint8_t> slab_flag_;        // per z: some y line of the slab has changed inputs
+  std::vector<std::int32_t> z_lo_, z_hi_;      // per z column (x, y): changed inputs (kClean, -1)
+  std::vector<std::uint8_t> column_row_flag_;  // per y: some column of the row is marked
+  std::vector<std::int32_t> line_;             // one x row
+  std::vector<std::int32_t> tile_;             // up to kTileLines gathered lines, contiguous
+  std::vector<std::uint8_t> tile_obstacle_;
+  std::vector<int> site_;  // capped_line: the lower envelopes' parabolas (two kinds)
+  std::vector<std::int32_t> site_g_;
+  std::vector<std::int64_t> site_num_, site_den_;
   UpdateStats stats_;
 };
 

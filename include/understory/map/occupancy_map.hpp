@@ -571,6 +571,15 @@ class OccupancyMap {
     const std::size_t stride[3] = {1, static_cast<std::size_t>(nx_),
                                    static_cast<std::size_t>(nx_) * static_cast<std::size_t>(ny_)};
     const int n[3] = {nx_, ny_, nz_};
+    const std::size_t s0 = stride[across0], s1 = stride[across1];
+    std::uint8_t* const state = state_.data();
+    auto occlude = [&](std::size_t i) {
+      if (state[i] == static_cast<std::uint8_t>(VoxelState::unknown)) {
+        state[i] = static_cast<std::uint8_t>(VoxelState::occluded);
+        ++r.state_changes;
+        record_change(i);
+      }
+    };
     for (int k = 1; k <= steps; ++k) {
       const Eigen::Vector3d p = end + k * step;
       const double d = std::floor(p[dominant]);
@@ -579,16 +588,17 @@ class OccupancyMap {
       if (!(c0 >= -1.0 && c0 <= n[across0] && c1 >= -1.0 && c1 <= n[across1])) continue;
       const int i0 = static_cast<int>(c0), i1 = static_cast<int>(c1);
       const std::size_t base = static_cast<std::size_t>(d) * stride[dominant];
+      if (i0 >= 1 && i0 + 1 < n[across0] && i1 >= 1 && i1 + 1 < n[across1]) {
+        // The whole band inside the window (the common case): no clamping.
+        const std::size_t c =
+            base + static_cast<std::size_t>(i0 - 1) * s0 + static_cast<std::size_t>(i1 - 1) * s1;
+        for (std::size_t a = 0; a < 3; ++a)
+          for (std::size_t b = 0; b < 3; ++b) occlude(c + a * s0 + b * s1);
+        continue;
+      }
       for (int a = std::max(i0 - 1, 0); a <= std::min(i0 + 1, n[across0] - 1); ++a)
-        for (int b = std::max(i1 - 1, 0); b <= std::min(i1 + 1, n[across1] - 1); ++b) {
-          const std::size_t i = base + static_cast<std::size_t>(a) * stride[across0] +
-                                static_cast<std::size_t>(b) * stride[across1];
-          if (state_[i] == static_cast<std::uint8_t>(VoxelState::unknown)) {
-            state_[i] = static_cast<std::uint8_t>(VoxelState::occluded);
-            ++r.state_changes;
-            record_change(i);
-          }
-        }
+        for (int b = std::max(i1 - 1, 0); b <= std::min(i1 + 1, n[across1] - 1); ++b)
+          occlude(base + static_cast<std::size_t>(a) * s0 + static_cast<std::size_t>(b) * s1);
     }
   }
 

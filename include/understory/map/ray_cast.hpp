@@ -56,16 +56,15 @@ template <typename Visit>
 int traverse_voxels_linear(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
                            std::ptrdiff_t stride_y, std::ptrdiff_t stride_z, Visit&& visit) {
   constexpr double inf = std::numeric_limits<double>::infinity();
-  Eigen::Vector3i voxel, last, step;
+  Eigen::Vector3i voxel;
+  int remaining[3], step[3];
   double t_max[3], t_delta[3];
   const Eigen::Vector3d d = b - a;
-  const std::ptrdiff_t stride[3] = {1, stride_y, stride_z};
-  std::ptrdiff_t linear_step[3];
   for (int axis = 0; axis < 3; ++axis) {
     voxel[axis] = static_cast<int>(std::floor(a[axis]));
-    last[axis] = static_cast<int>(std::floor(b[axis]));
-    step[axis] = last[axis] > voxel[axis] ? 1 : (last[axis] < voxel[axis] ? -1 : 0);
-    linear_step[axis] = step[axis] * stride[axis];
+    const int last = static_cast<int>(std::floor(b[axis]));
+    step[axis] = last > voxel[axis] ? 1 : (last < voxel[axis] ? -1 : 0);
+    remaining[axis] = std::abs(last - voxel[axis]);
     if (step[axis] == 0) {
       t_max[axis] = t_delta[axis] = inf;
     } else {
@@ -75,18 +74,33 @@ int traverse_voxels_linear(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
       t_max[axis] = (boundary - a[axis]) / d[axis];
     }
   }
+  // The walk in scalars (no array indexed by the chosen axis: that would keep the state in
+  // memory); an axis whose remaining count reaches 0 never steps again (t = inf).
+  double tx = t_max[0], ty = t_max[1], tz = t_max[2];
+  const double dx = t_delta[0], dy = t_delta[1], dz = t_delta[2];
+  int rx = remaining[0], ry = remaining[1], rz = remaining[2];
+  const int sx = step[0], sy = step[1], sz = step[2];
+  const std::ptrdiff_t lx = sx, ly = sy * stride_y, lz = sz * stride_z;
   std::ptrdiff_t linear = voxel.x() + stride_y * voxel.y() + stride_z * voxel.z();
-  int steps = std::abs(last.x() - voxel.x()) + std::abs(last.y() - voxel.y()) +
-              std::abs(last.z() - voxel.z());
+  int x = voxel.x(), y = voxel.y(), z = voxel.z();
+  int steps = rx + ry + rz;
   int visited = 1;
   if (!visit(static_cast<const Eigen::Vector3i&>(voxel), linear)) return visited;
   for (; steps > 0; --steps) {
-    const int axis =
-        t_max[0] <= t_max[1] ? (t_max[0] <= t_max[2] ? 0 : 2) : (t_max[1] <= t_max[2] ? 1 : 2);
-    voxel[axis] += step[axis];
-    linear += linear_step[axis];
-    // An axis that has reached its last coordinate never steps again.
-    t_max[axis] = voxel[axis] == last[axis] ? inf : t_max[axis] + t_delta[axis];
+    if (tx <= ty && tx <= tz) {
+      x += sx;
+      linear += lx;
+      tx = --rx == 0 ? inf : tx + dx;
+    } else if (ty <= tz) {
+      y += sy;
+      linear += ly;
+      ty = --ry == 0 ? inf : ty + dy;
+    } else {
+      z += sz;
+      linear += lz;
+      tz = --rz == 0 ? inf : tz + dz;
+    }
+    voxel = Eigen::Vector3i(x, y, z);
     ++visited;
     if (!visit(static_cast<const Eigen::Vector3i&>(voxel), linear)) return visited;
   }
