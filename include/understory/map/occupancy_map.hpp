@@ -201,6 +201,8 @@ class OccupancyMap {
     const Eigen::Vector3d sensor = to_grid(sensor_origin);
     scan_sensor_ = sensor;
     const double max_range2 = params_.max_range * params_.max_range;
+    const EndVoxels ends = end_voxels();
+    std::size_t hits = 0;  // points ending inside the window in a voxel reached already
     for (const auto& p_in : points) {
       const Eigen::Vector3d p = p_in.template cast<double>();
       if (!p.allFinite()) {
@@ -214,9 +216,16 @@ class OccupancyMap {
                       to_grid(sensor_origin + ray * (params_.max_range / std::sqrt(range2))), false,
                       r);
       } else {
-        integrate_ray(sensor, to_grid(p), true, r);
+        const Eigen::Vector3d end = to_grid(p);
+        const std::ptrdiff_t e = ends.index(end);
+        if (e >= 0 && ends.reached(e)) {
+          ++hits;
+          continue;
+        }
+        integrate_ray(sensor, end, true, r);
       }
     }
+    r.inserted += hits;
     end_scan(r);
     return r;
   }
@@ -251,6 +260,9 @@ class OccupancyMap {
     const Eigen::Vector3d column_step = to_grid_rotation.col(0) * inv_fx;
     const double no_return_range_grid =
         std::min(params_.no_return_range, params_.max_range) * inv_res;
+    const double min_range = params_.min_range, max_range = params_.max_range;
+    const EndVoxels ends = end_voxels();
+    std::size_t hits = 0;  // pixels ending inside the window in a voxel reached already
     for (int v = 0; v < height; ++v) {
       const Eigen::Vector3d row_direction =
           to_grid_rotation *
@@ -273,13 +285,22 @@ class OccupancyMap {
           }
           continue;
         }
-        if (z < params_.min_range || z > params_.max_range) {
+        if (z < min_range || z > max_range) {
           ++r.skipped_out_of_range;
           continue;
         }
-        integrate_ray(sensor, sensor + z * (row_direction + u * column_step), true, r);
+        const Eigen::Vector3d end = sensor + z * (row_direction + u * column_step);
+        // Most pixels end in a voxel that a ray of this scan reached already: only the hit to
+        // add, inline, with the window's constants in locals.
+        const std::ptrdiff_t e = ends.index(end);
+        if (e >= 0 && ends.reached(e)) {
+          ++hits;
+          continue;
+        }
+        integrate_ray(sensor, end, true, r);
       }
     }
+    r.inserted += hits;
     end_scan(r);
     return r;
   }
@@ -496,6 +517,40 @@ class OccupancyMap {
     }
     touched_.clear();
     return true;
+  }
+
+  // The end-voxel test of integrate_ray() with the window's constants in locals (a byte store
+  // may alias any member, so members would be reloaded after each one).
+  struct EndVoxels {
+    double ex, ey, ez;
+    std::size_t stride_y, stride_z;
+    std::uint8_t* flags;
+    // Linear index of the voxel holding `end` (grid units), -1 outside the window.
+    std::ptrdiff_t index(const Eigen::Vector3d& end) const {
+      // Truncation is floor for the non-negative coordinates this test lets through.
+      if (!(end.x() >= 0.0 && end.y() >= 0.0 && end.z() >= 0.0 && end.x() < ex && end.y() < ey &&
+            end.z() < ez))
+        return -1;
+      return static_cast<std::ptrdiff_t>(
+          static_cast<std::size_t>(static_cast<int>(end.x())) +
+          stride_y * static_cast<std::size_t>(static_cast<int>(end.y())) +
+          stride_z * static_cast<std::size_t>(static_cast<int>(end.z())));
+    }
+    // True (and the hit added) when a ray of this scan was cast to voxel e already.
+    bool reached(std::ptrdiff_t e) const {
+      const std::uint8_t f = flags[e];
+      if (!(f & kRayEnd)) return false;
+      flags[e] = static_cast<std::uint8_t>(f | kHit);
+      return true;
+    }
+  };
+  EndVoxels end_voxels() {
+    return EndVoxels{static_cast<double>(nx_),
+                     static_cast<double>(ny_),
+                     static_cast<double>(nz_),
+                     static_cast<std::size_t>(nx_),
+                     static_cast<std::size_t>(nx_) * static_cast<std::size_t>(ny_),
+                     flags_.data()};
   }
 
   // Flags of voxel i in this scan (0 if untouched; end_scan() resets them to 0).
