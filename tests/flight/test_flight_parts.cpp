@@ -200,7 +200,7 @@ TEST_CASE("the stop's banded fit is fit_bspline's least-squares fit", "[flight][
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   detail::StopBuffers buffers;
   for (int trial = 0; trial < 60; ++trial) {
-    const int m = 4 + trial % 30;
+    const int m = 4 + (trial / 2) % 30;  // pairs of fits with as many targets: the cached factor
     State<double> s;
     s.position = Eigen::Vector3d(u(rng), u(rng), u(rng));
     s.velocity = 3.0 * Eigen::Vector3d(u(rng), u(rng), u(rng));
@@ -217,7 +217,61 @@ TEST_CASE("the stop's banded fit is fit_bspline's least-squares fit", "[flight][
     CHECK(banded.start_time == 2.0);
     CHECK((qr.spline.control_points() - banded.spline.control_points()).cwiseAbs().maxCoeff() <
           1e-9);
+    // The factor of the normal matrix is reused for as many targets: bit for bit the fit
+    // with fresh buffers (which factorises again).
+    detail::StopBuffers fresh;
+    Status fresh_status;
+    const TimedTrajectory again = detail::fit_stop(points, s, 0.1, 2.0, fresh_status, fresh);
+    REQUIRE(fresh_status == Status::success);
+    CHECK(again.spline.control_points() == banded.spline.control_points());
   }
+}
+
+TEST_CASE("the braking profile switches exactly and ends at rest with zero acceleration",
+          "[flight][stop]") {
+  // 3.757 m/s while speeding up at 1.006 m/s^2, braking at 3.864 m/s^2 with jerk 50 m/s^3:
+  // jerk -J to -D, then -D, then +J from the speed D^2 / (2 J) on, so that the acceleration
+  // and the speed reach 0 together. The old per-5 ms integration switched up to a step late
+  // and came to rest 22 ms early with -1.36 m/s^2 left.
+  const double v0 = 3.757, a0 = 1.006, D = 3.864, J = 50.0;
+  const double t1 = (a0 + D) / J;
+  const double v1 = v0 + a0 * t1 - J * t1 * t1 / 2.0;
+  const double s1 = v0 * t1 + a0 * t1 * t1 / 2.0 - J * t1 * t1 * t1 / 6.0;
+  const double v2 = D * D / (2.0 * J), t2 = t1 + (v1 - v2) / D;
+  const double s2 = s1 + (v1 * v1 - v2 * v2) / (2.0 * D);
+  const double t3 = t2 + D / J;
+  const double s3 = s2 + v2 * (D / J) - D * (D / J) * (D / J) / 2.0 + J * std::pow(D / J, 3) / 6.0;
+  const detail::BrakingProfile p(v0, a0, D, J);
+  CHECK(p.duration() == Approx(t3).epsilon(1e-12));
+  CHECK(p.at(t1) == Approx(s1).epsilon(1e-12));
+  CHECK(p.at(t2) == Approx(s2).epsilon(1e-12));
+  CHECK(p.at(t3) == Approx(s3).epsilon(1e-12));
+  CHECK(p.at(t3 + 1.0) == p.at(t3));
+  // Speed and acceleration by central differences: within [0, v0 + a0^2 / 2J], the
+  // acceleration within [-D, a0], both continuous, and both ~0 just before rest.
+  const double e = 1e-5;
+  double a_prev = a0;
+  for (double t = e; t < t3 - e; t += 0.001) {
+    const double v = (p.at(t + e) - p.at(t - e)) / (2.0 * e);
+    const double a = (p.at(t + e) - 2.0 * p.at(t) + p.at(t - e)) / (e * e);
+    CHECK(v >= -1e-6);
+    CHECK(v <= v0 + a0 * a0 / (2.0 * J) + 1e-6);
+    CHECK(a >= -D - 1e-3);
+    CHECK(std::abs(a - a_prev) <= J * 0.001 + 2e-3);  // jerk-limited: no step
+    a_prev = a;
+  }
+  const double tl = t3 - 2e-3;
+  CHECK((p.at(tl + e) - p.at(tl - e)) / (2.0 * e) < J * 2e-3 * 2e-3);  // v ~ J t^2 / 2
+  CHECK(std::abs((p.at(tl + e) - 2.0 * p.at(tl) + p.at(tl - e)) / (e * e)) < J * 2e-3 + 1e-2);
+  // Slow: the ramp back begins while the acceleration is still on its way down (no -D phase);
+  // braking harder than D already is taken as D; at rest there is no profile.
+  const detail::BrakingProfile slow(0.05, 0.0, 5.0, 50.0);
+  CHECK(slow.duration() > 0.0);
+  CHECK(slow.duration() < 2.0 * std::sqrt(2.0 * 0.05 / 50.0) + 1e-9);
+  const detail::BrakingProfile hard(2.0, -8.0, 4.0, 50.0);
+  CHECK(hard.duration() == Approx(2.0 / 4.0 + 4.0 / (2.0 * 50.0)).epsilon(1e-9));
+  CHECK(detail::BrakingProfile(0.0, 0.0, 2.0, 50.0).duration() == 0.0);
+  CHECK(detail::BrakingProfile(0.0, 0.0, 2.0, 50.0).at(1.0) == 0.0);
 }
 
 TEST_CASE("a stop from rest holds the position", "[flight][stop]") {

@@ -8,16 +8,16 @@
 //
 // Construction (docs/flight.md, "The stop"): from the start speed v0 and tangential
 // acceleration a0, a braking profile s(t) whose acceleration moves at a bounded jerk to -D and
-// back to 0 at rest (detail::braking_profile) is sampled one point per knot spacing h along the
-// path by arc length (past the path's end, straight along its last
-// direction of motion), then fit_bspline() fits a uniform cubic B-spline to those points with
-// q0..q2 fixed by the start state (erratum 1) and EndCondition::stop (v = a = 0 at the end).
-// The fit absorbs the start acceleration (the drone may be speeding up when it has to brake);
-// check_trajectory() then verifies clearance and |a| <= max_acceleration. A stop that fails
-// its check is retried with a harder (collision) or softer (limits) deceleration within
-// [min_deceleration, max_deceleration]; if every deceleration leaves free space, each is tried
-// once more with its targets moved away from the obstacle along the distance gradient
-// (detail::push_clear; from rest inside the drone radius this backs the drone out).
+// back to 0 at rest (detail::BrakingProfile, in closed form) is sampled one point per knot spacing
+// h along the path by arc length (past the path's end, straight along its last direction of
+// motion), then fit_bspline() fits a uniform cubic B-spline to those points with q0..q2 fixed by
+// the start state (erratum 1) and EndCondition::stop (v = a = 0 at the end). The fit absorbs the
+// start acceleration (the drone may be speeding up when it has to brake); check_trajectory() then
+// verifies clearance and |a| <= max_acceleration. A stop that fails its check is retried with a
+// harder (collision) or softer (limits) deceleration within [min_deceleration, max_deceleration];
+// if every deceleration leaves free space, each is tried once more with its targets moved away from
+// the obstacle along the distance gradient (detail::push_clear; from rest inside the drone radius
+// this backs the drone out).
 //
 // Thread safety: make_stop_trajectory() is a pure function; its working memory is per thread
 // (detail::StopBuffers), so calls on several threads at once are safe.
@@ -154,58 +154,71 @@ class ArcLengthPath {
 /// The braking profile along the path: arc length s(t) (m) from the start speed v0 (m/s)
 /// and tangential acceleration a0 (m/s^2) to rest, the acceleration moving at |jerk| toward
 /// -deceleration and, once the speed left is what a ramp back to 0 takes (a^2 / (2 jerk)),
-/// back to 0. Integrated exactly per 5 ms step (piecewise-constant jerk; the switching times are
-/// rounded to the step); returns the knot times' arc lengths for `intervals` + 1 knots over the
-/// stop's duration.
-constexpr double kProfileStep = 5e-3;  // s
+/// back to 0 (a start acceleration below -deceleration is taken as -deceleration, unless the
+/// ramp back must begin at once). Piecewise constant jerk, integrated in closed form: at most
+/// three phases (jerk -J, jerk 0 at -deceleration, jerk +J), their switching times exact, so
+/// the duration and the arc length at any time cost a few operations (the profile used to be
+/// integrated per 5 ms step, twice: once for the duration, once for the knots).
+class BrakingProfile {
+ public:
+  /// Longest profile (s): a stop from an absurd speed is cut here (the fit still ends at rest).
+  static constexpr double kMaxDuration = 100.0;
 
-inline double braking_duration(double v0, double a0, double deceleration, double jerk) {
-  double v = v0, a = a0, t = 0.0;
-  const double step = kProfileStep;
-  while (v > 0.0 && t < 100.0) {
-    const bool ending = v <= a * a / (2.0 * jerk) && a < 0.0;
-    const double j = ending ? jerk : (a > -deceleration ? -jerk : 0.0);
-    const double a_next =
-        ending ? std::min(0.0, a + j * step) : std::max(-deceleration, a + j * step);
-    v += 0.5 * (a + a_next) * step;
-    a = a_next;
-    t += step;
-  }
-  return t;
-}
-
-inline void braking_profile(double v0, double a0, double deceleration, double jerk, double duration,
-                            std::vector<double>& s_at_knots) {
-  const std::size_t knots = s_at_knots.size();
-  const double h = duration / static_cast<double>(knots - 1);
-  double v = v0, a = a0, s = 0.0, t = 0.0;
-  const double step = kProfileStep;
-  s_at_knots[0] = 0.0;
-  std::size_t next = 1;
-  while (next < knots) {
-    if (t + step >= next * h - 1e-12 || v <= 0.0) {
-      // Land exactly on the knot time (or stay at rest after the stop).
-      const double dt = v > 0.0 ? std::max(0.0, next * h - t) : 0.0;
-      s_at_knots[next] = s + v * dt + 0.5 * a * dt * dt;
-      if (v > 0.0) {
-        s += v * dt + 0.5 * a * dt * dt;
-        v += a * dt;
-        t = next * h;
-      }
-      ++next;
-      continue;
+  BrakingProfile(double v0, double a0, double deceleration, double jerk) {
+    if (!(v0 > 0.0)) return;  // at rest: no phase, duration 0
+    const double J = jerk, D = deceleration;
+    double t = 0.0, s = 0.0, v = v0, a = a0;
+    auto ending = [&](double v_, double a_) { return a_ < 0.0 && v_ <= a_ * a_ / (2.0 * J); };
+    auto push = [&](double duration, double j) {
+      phases_[count_++] = Phase{t, s, v, a, j};
+      s += v * duration + a * duration * duration / 2.0 + j * duration * duration * duration / 6.0;
+      v += a * duration + j * duration * duration / 2.0;
+      a += j * duration;
+      t += duration;
+    };
+    // At the start already below the ramp's speed: the ramp from there until at rest (the
+    // acceleration does not reach 0). Otherwise the ramp starts at v = a^2 / (2 J) exactly.
+    const bool late = ending(v, a);
+    if (!late) a = std::max(a, -D);  // braking harder than D already: at D from the start
+    if (!late && a > -D) {
+      // Jerk -J until the acceleration is -D, or until the ramp back to 0 must begin: v(t) =
+      // a(t)^2 / (2 J) at the larger root of v0 - a0^2 / (2J) + 2 a0 t - J t^2.
+      const double to_floor = (a + D) / J;
+      const double to_ending = (a + std::sqrt(a * a / 2.0 + J * v)) / J;
+      push(std::max(0.0, std::min(to_floor, to_ending)), -J);
+      if (to_floor < to_ending) a = -D;  // exactly at the floor (not off by rounding)
     }
-    const bool ending = v <= a * a / (2.0 * jerk) && a < 0.0;
-    const double j = ending ? jerk : (a > -deceleration ? -jerk : 0.0);
-    const double a_next =
-        ending ? std::min(0.0, a + j * step) : std::max(-deceleration, a + j * step);
-    s += std::max(0.0, v * step + a * step * step / 2.0 + (a_next - a) * step * step / 6.0);
-    v += 0.5 * (a + a_next) * step;
-    a = a_next;
-    t += step;
-    if (v < 0.0) v = 0.0;
+    if (!late && a <= -D) push(std::max(0.0, (v - a * a / (2.0 * J)) / D), 0.0);  // at -D
+    // Jerk +J until at rest: from the ramp's speed -a / J, where the acceleration reaches 0
+    // too; from below it the smaller root of v + a t + J t^2 / 2 = 0.
+    if (a < 0.0) {
+      const double disc = std::max(0.0, a * a - 2.0 * J * std::max(v, 0.0));
+      push(late ? std::max(0.0, (-a - std::sqrt(disc)) / J) : -a / J, J);
+    }
+    duration_ = std::min(t, kMaxDuration);
   }
-}
+  double duration() const { return duration_; }  ///< s, to rest
+  /// Arc length (m) at time t (s) from the start; the rest point's after the duration.
+  double at(double t) const {
+    if (!(t < duration_) || count_ == 0) return count_ == 0 ? 0.0 : length_at(duration_);
+    return length_at(std::max(t, 0.0));
+  }
+
+ private:
+  struct Phase {
+    double t, s, v, a, j;  ///< start time (s) and state (m, m/s, m/s^2), jerk (m/s^3)
+  };
+  double length_at(double t) const {
+    int k = count_ - 1;
+    while (k > 0 && t < phases_[k].t) --k;
+    const Phase& p = phases_[k];
+    const double dt = t - p.t;
+    return std::max(0.0, p.s + p.v * dt + p.a * dt * dt / 2.0 + p.j * dt * dt * dt / 6.0);
+  }
+  std::array<Phase, 3> phases_{};
+  int count_ = 0;
+  double duration_ = 0.0;
+};
 
 /// The working memory of one make_stop_trajectory() call, kept per thread so that a stop
 /// allocates only its trajectory once the buffers have grown (the manager builds one or two
@@ -213,10 +226,16 @@ inline void braking_profile(double v0, double a0, double deceleration, double je
 struct StopBuffers {
   std::vector<Eigen::Vector3d> path_points;
   std::vector<double> path_lengths;
-  std::vector<Eigen::Vector3d> points;  ///< the fit's targets, one per knot
-  std::vector<double> s_at;             ///< m, the braking profile's arc length at the knots
-  std::vector<std::array<double, 4>> band, low;  ///< the fit's normal matrix and its factor
+  std::vector<Eigen::Vector3d> points;      ///< the fit's targets, one per knot
+  std::vector<double> s_at;                 ///< m, the braking profile's arc length at the knots
+  std::vector<std::array<double, 4>> band;  ///< the fit's normal matrix (while factorising)
   std::vector<Eigen::Vector3d> rhs;
+  /// The Cholesky factor of the fit's normal matrix for `factor_targets` targets (empty: none
+  /// yet). The normal matrix depends on the number of targets only (the rows' coefficients
+  /// are constants; h and the targets enter the right-hand side), so consecutive stops with
+  /// as many knots reuse it: the same factor, bit for bit, as computing it again.
+  std::vector<std::array<double, 4>> low;
+  Eigen::Index factor_targets = -1;
 };
 
 /// The stop's fit targets: one point per knot along the path, by the braking profile's arc
@@ -226,14 +245,17 @@ inline double stop_points(const State<double>& start, const ArcLengthPath& path,
                           std::vector<Eigen::Vector3d>& points, std::vector<double>& s_at) {
   const double v0 = start.velocity.norm();
   const double a0 = v0 > 1e-9 ? start.acceleration.dot(start.velocity) / v0 : 0.0;
-  const double t_stop = v0 > 1e-9 ? braking_duration(v0, a0, deceleration, params.jerk) : 0.0;
+  const BrakingProfile profile(v0 > 1e-9 ? v0 : 0.0, a0, deceleration, params.jerk);
+  const double t_stop = profile.duration();
   const int intervals =
       std::max(3, static_cast<int>(std::ceil(t_stop / params.knot_spacing - 1e-9)));
   const double h = std::max(t_stop, 3.0 * params.knot_spacing) / intervals;
-  s_at.assign(static_cast<std::size_t>(intervals) + 1, 0.0);
-  if (v0 > 1e-9) braking_profile(v0, a0, deceleration, params.jerk, h * intervals, s_at);
+  s_at.resize(static_cast<std::size_t>(intervals) + 1);
   points.resize(s_at.size());
-  for (std::size_t k = 0; k < s_at.size(); ++k) points[k] = path.at(s_at[k]);
+  for (std::size_t k = 0; k < s_at.size(); ++k) {
+    s_at[k] = profile.at(h * static_cast<double>(k));
+    points[k] = path.at(s_at[k]);
+  }
   return h;
 }
 
@@ -260,12 +282,53 @@ inline TimedTrajectory fit_stop(const std::vector<Eigen::Vector3d>& points,
   const Eigen::Index unknowns = n - 6;  // q3 .. q_{n-4}
   if (unknowns > 0) {
     const auto u = static_cast<std::size_t>(unknowns);
-    // band[i][d] = N(i, i + d), d = 0..3; then L(i, i - d) in place (Cholesky N = L L^T).
-    std::vector<std::array<double, 4>>& band = buffers.band;
+    const double knot_c[3] = {1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0};
+    const double sqrt_w = std::sqrt(FitOptions<double>{}.jerk_regularization);
+    const double jerk_c[4] = {-sqrt_w, 3.0 * sqrt_w, -3.0 * sqrt_w, sqrt_w};
+    // L(i, i - d) stored in low[i][d] (Cholesky N = L L^T); N(j, i) for j < i is band[j][i - j].
+    std::vector<std::array<double, 4>>& low = buffers.low;
+    if (buffers.factor_targets != m) {
+      // band[i][d] = N(i, i + d), d = 0..3: the sum over the rows of c(i) c(i + d).
+      std::vector<std::array<double, 4>>& band = buffers.band;
+      band.assign(u, std::array<double, 4>{0.0, 0.0, 0.0, 0.0});
+      auto add_row = [&](Eigen::Index first, const double* c, int count) {
+        for (int l1 = 0; l1 < count; ++l1) {
+          const Eigen::Index j1 = first + l1 - 3;
+          if (j1 < 0 || j1 >= unknowns) continue;
+          for (int l2 = l1; l2 < count; ++l2) {
+            const Eigen::Index j2 = first + l2 - 3;
+            if (j2 >= unknowns) break;
+            band[static_cast<std::size_t>(j1)][static_cast<std::size_t>(l2 - l1)] += c[l1] * c[l2];
+          }
+        }
+      };
+      for (Eigen::Index k = 1; k < m; ++k) add_row(k, knot_c, 3);
+      for (Eigen::Index i = 0; i + 3 < n; ++i) add_row(i, jerk_c, 4);
+      low.assign(u, std::array<double, 4>{0.0, 0.0, 0.0, 0.0});
+      buffers.factor_targets = -1;  // until the factorisation below succeeds
+      for (std::size_t i = 0; i < u; ++i) {
+        for (std::size_t d = std::min<std::size_t>(3, i); d >= 1; --d) {
+          const std::size_t j = i - d;
+          double sum = band[j][d];
+          for (std::size_t k = (i >= 3 ? i - 3 : 0); k < j; ++k)
+            sum -= low[i][i - k] * low[j][j - k];
+          low[i][d] = sum / low[j][0];
+        }
+        double diag = band[i][0];
+        for (std::size_t k = (i >= 3 ? i - 3 : 0); k < i; ++k)
+          diag -= low[i][i - k] * low[i][i - k];
+        if (!(diag > 0.0) || !std::isfinite(diag)) {
+          status = Status::invalid_parameters;
+          return {};
+        }
+        low[i][0] = std::sqrt(diag);
+      }
+      buffers.factor_targets = m;
+    }
+    // The right-hand side A^T (target - the fixed control points' part), row by row.
     std::vector<Eigen::Vector3d>& rhs = buffers.rhs;
-    band.assign(u, std::array<double, 4>{0.0, 0.0, 0.0, 0.0});
     rhs.assign(u, Eigen::Vector3d::Zero());
-    auto add_row = [&](Eigen::Index first, const double* c, int count, Eigen::Vector3d target) {
+    auto add_rhs = [&](Eigen::Index first, const double* c, int count, Eigen::Vector3d target) {
       for (int l = 0; l < count; ++l) {
         const Eigen::Index j = first + l;
         if (j < 3 || j >= n - 3) target -= c[l] * q.col(j);
@@ -274,36 +337,10 @@ inline TimedTrajectory fit_stop(const std::vector<Eigen::Vector3d>& points,
         const Eigen::Index j1 = first + l1 - 3;
         if (j1 < 0 || j1 >= unknowns) continue;
         rhs[static_cast<std::size_t>(j1)] += c[l1] * target;
-        for (int l2 = l1; l2 < count; ++l2) {
-          const Eigen::Index j2 = first + l2 - 3;
-          if (j2 >= unknowns) break;
-          band[static_cast<std::size_t>(j1)][static_cast<std::size_t>(l2 - l1)] += c[l1] * c[l2];
-        }
       }
     };
-    const double knot_c[3] = {1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0};
-    for (Eigen::Index k = 1; k < m; ++k) add_row(k, knot_c, 3, points[static_cast<std::size_t>(k)]);
-    const double sqrt_w = std::sqrt(FitOptions<double>{}.jerk_regularization);
-    const double jerk_c[4] = {-sqrt_w, 3.0 * sqrt_w, -3.0 * sqrt_w, sqrt_w};
-    for (Eigen::Index i = 0; i + 3 < n; ++i) add_row(i, jerk_c, 4, Eigen::Vector3d::Zero());
-    // L(i, i - d) stored in low[i][d]; N(j, i) for j < i is band[j][i - j].
-    std::vector<std::array<double, 4>>& low = buffers.low;
-    low.assign(u, std::array<double, 4>{0.0, 0.0, 0.0, 0.0});
-    for (std::size_t i = 0; i < u; ++i) {
-      for (std::size_t d = std::min<std::size_t>(3, i); d >= 1; --d) {
-        const std::size_t j = i - d;
-        double sum = band[j][d];
-        for (std::size_t k = (i >= 3 ? i - 3 : 0); k < j; ++k) sum -= low[i][i - k] * low[j][j - k];
-        low[i][d] = sum / low[j][0];
-      }
-      double diag = band[i][0];
-      for (std::size_t k = (i >= 3 ? i - 3 : 0); k < i; ++k) diag -= low[i][i - k] * low[i][i - k];
-      if (!(diag > 0.0) || !std::isfinite(diag)) {
-        status = Status::invalid_parameters;
-        return {};
-      }
-      low[i][0] = std::sqrt(diag);
-    }
+    for (Eigen::Index k = 1; k < m; ++k) add_rhs(k, knot_c, 3, points[static_cast<std::size_t>(k)]);
+    for (Eigen::Index i = 0; i + 3 < n; ++i) add_rhs(i, jerk_c, 4, Eigen::Vector3d::Zero());
     for (std::size_t i = 0; i < u; ++i) {  // L y = rhs
       Eigen::Vector3d y = rhs[i];
       for (std::size_t d = 1; d <= std::min<std::size_t>(3, i); ++d) y -= low[i][d] * rhs[i - d];
