@@ -207,6 +207,54 @@ TEST_CASE("EsdfMap: updates stay exact for scattered single-voxel changes in lon
   }
 }
 
+TEST_CASE("EsdfMap: a truncation beyond 255 voxels (32-bit pass results) stays exact",
+          "[map][esdf]") {
+  // reach^2 above 65535 keeps the pass results in 32 bits (memory_bytes() says which); a
+  // window small enough for an all-pairs brute force.
+  OccupancyMap::Params p = window_params();
+  p.size = Eigen::Vector3i(24, 7, 5);
+  OccupancyMap map(p);
+  EsdfMap::Params wide_params, narrow_params;
+  wide_params.max_distance = 30.0;  // 300 voxels
+  narrow_params.max_distance = 0.45;
+  EsdfMap wide(map, wide_params), narrow(map, narrow_params);
+  REQUIRE(wide.status() == understory::Status::success);
+  const std::size_t n = 24 * 7 * 5;
+  CHECK(wide.memory_bytes() == EsdfMap::bytes_for(p.size));
+  CHECK(narrow.memory_bytes() == EsdfMap::bytes_for(p.size) - 4.0 * n);
+  auto brute_force = [&](const Eigen::Vector3i& v) {
+    const bool obstacle = wide.is_obstacle(map.state(v));
+    double d2 = std::numeric_limits<double>::infinity();
+    for (int z = 0; z < p.size.z(); ++z)
+      for (int y = 0; y < p.size.y(); ++y)
+        for (int x = 0; x < p.size.x(); ++x) {
+          const Eigen::Vector3i w(x, y, z);
+          if (wide.is_obstacle(map.state(w)) != obstacle)
+            d2 = std::min(d2, static_cast<double>((w - v).squaredNorm()));
+        }
+    const double d = std::min(30.0, map.resolution() * std::sqrt(d2));
+    return static_cast<float>(obstacle ? -d : d);
+  };
+  std::mt19937_64 rng(300);
+  std::uniform_int_distribution<int> x(0, 23), y(0, 6), z(0, 4), state(0, 3), count(1, 6),
+      shift(-3, 3);
+  for (int step = 0; step < 12; ++step) {
+    for (int k = count(rng); k > 0; --k)
+      map.set_state(Eigen::Vector3i(x(rng), y(rng), z(rng)), static_cast<VoxelState>(state(rng)));
+    if (step % 5 == 4)
+      REQUIRE(map.recenter(map.origin() + Eigen::Vector3d(shift(rng), shift(rng), 0) *
+                                              map.resolution()) == understory::Status::success);
+    wide.update();
+    int mismatches = 0;
+    for (int k = 0; k < static_cast<int>(n); ++k) {
+      const Eigen::Vector3i v(k % 24, (k / 24) % 7, k / (24 * 7));
+      if (wide.voxel_distance(v) != brute_force(v)) ++mismatches;
+    }
+    INFO("step " << step);
+    REQUIRE(mismatches == 0);
+  }
+}
+
 TEST_CASE("EsdfMap: the gradient and Hessian are those of the trilinear interpolant",
           "[map][esdf]") {
   OccupancyMap map(window_params());

@@ -109,11 +109,12 @@ class EsdfMap {
       size_ = Eigen::Vector3i::Zero();
       for (auto* v : {&root_, &distance_}) std::vector<float>().swap(*v);
       for (auto* v :
-           {&x_pass_, &y_pass_, &line_, &x_lo_, &x_hi_, &y_lo_, &y_hi_, &z_lo_, &z_hi_, &tile_})
+           {&x_pass32_, &y_pass32_, &line_, &x_lo_, &x_hi_, &y_lo_, &y_hi_, &z_lo_, &z_hi_, &tile_})
         std::vector<std::int32_t>().swap(*v);
       for (auto* v : {&obstacle_, &mark_, &slab_flag_, &column_row_flag_, &tile_obstacle_})
         std::vector<std::uint8_t>().swap(*v);
       for (auto* v : {&seeds_, &rows_}) std::vector<std::uint32_t>().swap(*v);
+      for (auto* v : {&x_pass16_, &y_pass16_}) std::vector<std::uint16_t>().swap(*v);
       std::vector<int>().swap(site_);
       std::vector<std::int32_t>().swap(site_g_);
       for (auto* v : {&site_num_, &site_den_}) std::vector<std::int64_t>().swap(*v);
@@ -139,8 +140,14 @@ class EsdfMap {
     const std::size_t n = voxel_count();
     const float initial = static_cast<float>(outside_value());
     distance_.assign(n, initial);
-    x_pass_.assign(n, cap_);
-    y_pass_.assign(n, cap_);
+    narrow_ = cap_ <= std::numeric_limits<std::uint16_t>::max();
+    if (narrow_) {
+      x_pass16_.assign(n, static_cast<std::uint16_t>(cap_));
+      y_pass16_.assign(n, static_cast<std::uint16_t>(cap_));
+    } else {
+      x_pass32_.assign(n, cap_);
+      y_pass32_.assign(n, cap_);
+    }
     obstacle_.assign(n, 0);
     mark_.assign(n, 0);
     seeds_.reserve(n);
@@ -171,7 +178,11 @@ class EsdfMap {
   Status status() const { return status_; }
   const std::string& message() const { return message_; }
   const Params& params() const { return params_; }
-  double memory_bytes() const { return bytes_for(size_); }
+  double memory_bytes() const {
+    // bytes_for() counts 32-bit pass results; 16 bits when the cap fits (at most 255 voxels).
+    const double n = static_cast<double>(voxel_count());
+    return bytes_for(size_) - (narrow_ ? 4.0 * n : 0.0);
+  }
   /// Corner (m) of voxel (0,0,0) as of the last update().
   const Eigen::Vector3d& origin() const { return origin_; }
   const Eigen::Vector3i& size() const { return size_; }
@@ -189,11 +200,13 @@ class EsdfMap {
     const OccupancyMap::Changes changes = map_->changes();
     origin_ = map_->origin();
     if (!built_ || changes.full) {
-      recompute_full();
+      narrow_ ? recompute_full<std::uint16_t>() : recompute_full<std::int32_t>();
       map_->clear_changes();
       return;
     }
-    if (!changes.shift.isZero()) follow_shift(changes.shift);
+    if (!changes.shift.isZero())
+      narrow_ ? follow_shift<std::uint16_t>(changes.shift)
+              : follow_shift<std::int32_t>(changes.shift);
     const std::uint8_t* states = map_->states();
     for (std::size_t k = 0; k < changes.count; ++k) {
       const std::size_t i = changes.voxels[k];
@@ -204,7 +217,7 @@ class EsdfMap {
       }
     }
     map_->clear_changes();
-    run_passes();
+    narrow_ ? run_passes<std::uint16_t>() : run_passes<std::int32_t>();
   }
 
   /// Recomputes the whole window from the map.
@@ -212,7 +225,7 @@ class EsdfMap {
     stats_ = UpdateStats{};
     if (status_ != Status::success) return;
     origin_ = map_->origin();
-    recompute_full();
+    narrow_ ? recompute_full<std::uint16_t>() : recompute_full<std::int32_t>();
     map_->clear_changes();
   }
 
@@ -454,6 +467,7 @@ class EsdfMap {
   // the changed inputs [lo, hi]: gathered as a tile (contiguous x runs of each row), each line
   // transformed, the outputs that changed (or whose voxel is a seed) written back and their
   // z columns marked.
+  template <typename T>
   void rerun_y_tile(int z, int x0, int x1, int lo, int hi) {
     const int r = reach_ - 1, ny = size_.y();
     const int a = std::max(0, lo - r), b = std::min(ny - 1, hi + r);    // outputs
@@ -464,7 +478,7 @@ class EsdfMap {
     std::uint8_t* const tile_obstacle = tile_obstacle_.data();
     for (int y = from; y <= to; ++y) {
       const std::size_t i = index(x0, y, z);
-      const std::int32_t* src = x_pass_.data() + i;
+      const T* src = x_pass(T{}).data() + i;
       const std::uint8_t* osrc = obstacle_.data() + i;
       const std::size_t q = static_cast<std::size_t>(y - from);
       for (int x = 0; x < width; ++x) {
@@ -479,7 +493,7 @@ class EsdfMap {
     const std::size_t unx = static_cast<std::size_t>(size_.x());
     for (int y = a; y <= b; ++y) {
       const std::size_t i = index(x0, y, z);
-      std::int32_t* dst = y_pass_.data() + i;
+      T* dst = y_pass(T{}).data() + i;
       const std::uint8_t* mark = mark_.data() + i;
       const std::size_t q = static_cast<std::size_t>(y - from);
       const std::size_t column = static_cast<std::size_t>(y) * unx + static_cast<std::size_t>(x0);
@@ -488,8 +502,8 @@ class EsdfMap {
       bool any = false;
       for (int x = 0; x < width; ++x) {
         const std::int32_t value = tile[static_cast<std::size_t>(x) * ulen + q];
-        if (value == dst[x] && !(mark[x] & kSeed)) continue;
-        dst[x] = value;
+        if (value == static_cast<std::int32_t>(dst[x]) && !(mark[x] & kSeed)) continue;
+        dst[x] = static_cast<T>(value);
         // z_lo is kClean (above any z) for an unmarked column, z_hi then below any z.
         z_lo[x] = std::min(z_lo[x], z);
         z_hi[x] = std::max(z_hi[x], z);
@@ -501,6 +515,7 @@ class EsdfMap {
 
   // Reruns the z pass on the columns x0 .. x1 - 1 of row y for the outputs within reach of
   // the changed inputs [lo, hi], written as signed metres into distance_.
+  template <typename T>
   void rerun_z_tile(int y, int x0, int x1, int lo, int hi) {
     const int r = reach_ - 1, nz = size_.z();
     const int a = std::max(0, lo - r), b = std::min(nz - 1, hi + r);    // outputs
@@ -511,7 +526,7 @@ class EsdfMap {
     std::uint8_t* const tile_obstacle = tile_obstacle_.data();
     for (int z = from; z <= to; ++z) {
       const std::size_t i = index(x0, y, z);
-      const std::int32_t* src = y_pass_.data() + i;
+      const T* src = y_pass(T{}).data() + i;
       const std::uint8_t* osrc = obstacle_.data() + i;
       const std::size_t q = static_cast<std::size_t>(z - from);
       for (int x = 0; x < width; ++x) {
@@ -538,6 +553,7 @@ class EsdfMap {
 
   // The y pass on every y line with a changed input (y_lo_ / y_hi_), slab by slab, runs of
   // neighbouring lines as one tile; the z pass on every marked column, row by row, likewise.
+  template <typename T>
   void run_y_and_z_passes() {
     const int nx = size_.x(), ny = size_.y(), nz = size_.z();
     const std::size_t unx = static_cast<std::size_t>(nx);
@@ -558,7 +574,7 @@ class EsdfMap {
           b = std::max(b, hi[x]);
           lo[x] = kClean;
         }
-        rerun_y_tile(z, x0, x, a, b);
+        rerun_y_tile<T>(z, x0, x, a, b);
       }
     }
     for (int y = 0; y < ny; ++y) {
@@ -579,7 +595,7 @@ class EsdfMap {
           lo[x] = kClean;
           hi[x] = -1;
         }
-        rerun_z_tile(y, x0, x, a, b);
+        rerun_z_tile<T>(y, x0, x, a, b);
       }
     }
   }
@@ -597,19 +613,24 @@ class EsdfMap {
     slab_flag_[static_cast<std::size_t>(z)] = 1;
   }
 
+  template <typename T>
   void recompute_full() {
     const int nx = size_.x(), ny = size_.y(), nz = size_.z();
     const std::uint8_t* states = map_->states();
     for (std::size_t i = 0; i < voxel_count(); ++i)
       obstacle_[i] = obstacle_of_state_[states[i] & 3];
-    for (std::size_t row = 0; row < static_cast<std::size_t>(ny) * nz; ++row)
-      x_pass_row(row, x_pass_.data() + row * static_cast<std::size_t>(nx));
+    T* const x_pass_out = x_pass(T{}).data();
+    for (std::size_t row = 0; row < static_cast<std::size_t>(ny) * nz; ++row) {
+      x_pass_row(row, line_.data());
+      T* const out = x_pass_out + row * static_cast<std::size_t>(nx);
+      for (int x = 0; x < nx; ++x) out[x] = static_cast<T>(line_[static_cast<std::size_t>(x)]);
+    }
     for (int z = 0; z < nz; ++z)
       for (int x = 0; x < nx; x += kTileLines)
-        rerun_y_tile(z, x, std::min(nx, x + kTileLines), 0, ny - 1);
+        rerun_y_tile<T>(z, x, std::min(nx, x + kTileLines), 0, ny - 1);
     for (int y = 0; y < ny; ++y)
       for (int x = 0; x < nx; x += kTileLines)
-        rerun_z_tile(y, x, std::min(nx, x + kTileLines), 0, nz - 1);
+        rerun_z_tile<T>(y, x, std::min(nx, x + kTileLines), 0, nz - 1);
     std::fill(z_lo_.begin(), z_lo_.end(), kClean);
     std::fill(z_hi_.begin(), z_hi_.end(), -1);
     std::fill(column_row_flag_.begin(), column_row_flag_.end(), std::uint8_t(0));
@@ -623,10 +644,11 @@ class EsdfMap {
   // The window moved (new index = old index - shift): move every stored array with it;
   // the exposed slabs and the face layers opposite them (whose neighbours beyond the face
   // left) become seeds, so every line that reaches them is rerun.
+  template <typename T>
   void follow_shift(const Eigen::Vector3i& shift) {
     shift_grid(distance_, shift, static_cast<float>(outside_value()));
-    shift_grid(x_pass_, shift, cap_);
-    shift_grid(y_pass_, shift, cap_);
+    shift_grid(x_pass(T{}), shift, static_cast<T>(cap_));
+    shift_grid(y_pass(T{}), shift, static_cast<T>(cap_));
     shift_grid(obstacle_, shift, std::uint8_t(0));
     const std::uint8_t* states = map_->states();
     const Eigen::Vector3i n = size_;
@@ -651,6 +673,7 @@ class EsdfMap {
     }
   }
 
+  template <typename T>
   void run_passes() {
     const int nx = size_.x(), ny = size_.y();
     const std::size_t unx = static_cast<std::size_t>(nx);
@@ -678,19 +701,19 @@ class EsdfMap {
       detail::SignedEdt<double>::scan_line(obstacle_.data() + base + from, line, to - from + 1);
       const int y = static_cast<int>(row % static_cast<std::size_t>(ny)),
                 z = static_cast<int>(row / static_cast<std::size_t>(ny));
-      std::int32_t* stored = x_pass_.data() + base;
+      T* stored = x_pass(T{}).data() + base;
       const std::uint8_t* mark = mark_.data() + base;
       for (int x = a; x <= b; ++x) {
         const std::int32_t value = std::min(line[x - from], cap_);
-        if (value == stored[x] && !(mark[x] & kSeed)) continue;
-        stored[x] = value;
+        if (value == static_cast<std::int32_t>(stored[x]) && !(mark[x] & kSeed)) continue;
+        stored[x] = static_cast<T>(value);
         mark_y(x, y, z);
       }
       stats_.x_voxels += static_cast<std::size_t>(to - from + 1);
     }
     stats_.rows = rows_.size();
     rows_.clear();
-    run_y_and_z_passes();
+    run_y_and_z_passes<T>();
     for (const std::uint32_t i : seeds_) mark_[i] = 0;
     seeds_.clear();
   }
@@ -738,10 +761,18 @@ class EsdfMap {
   std::int32_t cap_ = 1;  // reach^2: every squared distance (voxels^2) is capped here
   bool built_ = false;
   std::uint8_t obstacle_of_state_[4] = {0, 0, 0, 1};
-  std::vector<float> root_;             // root_[q] = min(max_distance, res * sqrt(q)) (m)
-  std::vector<float> distance_;         // truncated signed distance (m), x fastest, then y, then z
-  std::vector<std::int32_t> x_pass_;    // squared distance along x to the other kind, capped
-  std::vector<std::int32_t> y_pass_;    // ... after the y pass (the xy-plane EDT), capped
+  std::vector<float> root_;      // root_[q] = min(max_distance, res * sqrt(q)) (m)
+  std::vector<float> distance_;  // truncated signed distance (m), x fastest, then y, then z
+  // Squared distance along x to the other kind, capped, and the same after the y pass (the
+  // xy-plane EDT): 16 bits when the cap fits (narrow_; half the memory traffic of the
+  // strided gathers), else 32. Only one pair is sized.
+  std::vector<std::uint16_t> x_pass16_, y_pass16_;
+  std::vector<std::int32_t> x_pass32_, y_pass32_;
+  bool narrow_ = true;
+  std::vector<std::uint16_t>& x_pass(std::uint16_t) { return x_pass16_; }
+  std::vector<std::uint16_t>& y_pass(std::uint16_t) { return y_pass16_; }
+  std::vector<std::int32_t>& x_pass(std::int32_t) { return x_pass32_; }
+  std::vector<std::int32_t>& y_pass(std::int32_t) { return y_pass32_; }
   std::vector<std::uint8_t> obstacle_;  // 1 = obstacle under the policy
   std::vector<std::uint8_t> mark_;      // kSeed during an update, else 0
   std::vector<std::uint32_t> seeds_;
