@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "understory/field/cylinder_forest.hpp"
+#include "understory/field/voxel_esdf.hpp"
 #include "understory/flight/flight_manager.hpp"
 #include "understory/flight/setpoint.hpp"
 
@@ -220,6 +221,55 @@ TEST_CASE("a trunk that appears ahead: swerve, or stop on the trajectory, never 
     CHECK(loop.manager.goal_reached(16.0));
     CHECK(loop.max_velocity_step <= 6.0 * 0.01 + 1e-9);
   }
+}
+
+TEST_CASE(
+    "a hovering drone the map puts inside an obstacle backs out and says so; it returns "
+    "to the goal once the map clears",
+    "[flight][manager]") {
+  // At rest at the goal, the map marks the 3 x 3 x 3 voxels around the drone occupied (a
+  // phantom: noise, or a voxel the vehicle fills). The drone is then 0.2 m inside (the
+  // distance's gradient is 0 at the centre): every plan is start_in_collision, and the stop
+  // from rest is repaired to back out along the gradient of its targets (docs/flight.md, "The
+  // stop"). Those cycles report no verified stop (they count as violations: the manager holds
+  // none while inside), and nothing jumps; once out, it plans again with verified stops.
+  // When the map clears it flies back to the goal.
+  VoxelEsdf<double>::Params mp;
+  mp.origin = Eigen::Vector3d(-2.05, -5.05, -1.05);  // a voxel centre at the goal
+  mp.size = Eigen::Vector3i(100, 100, 40);
+  const VoxelEsdf<double> empty(mp);
+  VoxelEsdf<double> phantom(mp);
+  const Eigen::Vector3d goal(4.0, 0.0, 1.0);
+  Eigen::Vector3i v;
+  REQUIRE(phantom.voxel_of(goal, v));
+  for (int i = -1; i <= 1; ++i)
+    for (int j = -1; j <= 1; ++j)
+      for (int k = -1; k <= 1; ++k) phantom.set_occupied(v + Eigen::Vector3i(i, j, k));
+  phantom.update();
+  REQUIRE(phantom(goal, nullptr) < 0.0);
+  Loop loop(manager_params());
+  loop.manager.set_goal(goal);
+  loop.run(8.0, [&](double) -> const VoxelEsdf<double>& { return empty; });
+  REQUIRE(loop.manager.goal_reached(loop.clock));
+  const std::size_t first = loop.reports.size();
+  loop.run(3.0, [&](double) -> const VoxelEsdf<double>& { return phantom; });
+  const CycleReport& hit = loop.reports[first];
+  CHECK(hit.outcome == CycleOutcome::stopping);
+  CHECK(!hit.committed_safe);
+  CHECK(!hit.stop_verified);
+  CHECK(hit.plan_status == Status::start_in_collision);
+  int unverified = 0;
+  for (std::size_t i = first; i < loop.reports.size(); ++i)
+    unverified += !loop.reports[i].stop_verified;
+  CHECK(unverified >= 1);
+  CHECK(unverified <= 10);  // backed out within a second
+  CHECK(loop.reports.back().stop_verified);
+  CHECK(phantom(loop.odometry.position, nullptr) >= 0.2);  // out of it by the drone radius
+  CHECK(loop.manager.counts().invalid_calls == 0);
+  CHECK(loop.max_velocity_step <= 6.0 * 0.01 + 1e-9);  // within the stop's |a| bound
+  loop.run(5.0, [&](double) -> const VoxelEsdf<double>& { return empty; });
+  CHECK(loop.manager.goal_reached(loop.clock));
+  for (const auto& s : loop.setpoints) CHECK(s.position.allFinite());
 }
 
 TEST_CASE("waypoints are flown in order", "[flight][manager]") {
