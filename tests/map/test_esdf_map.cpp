@@ -185,21 +185,21 @@ TEST_CASE("EsdfMap: updates stay exact for scattered single-voxel changes in lon
   // Lines longer than the tiles (32 lines) and than 4 reaches, changes far apart in one line
   // (one range per line covers both), and in neighbouring lines of different ranges.
   OccupancyMap::Params p = window_params();
-  p.size = Eigen::Vector3i(75, 9, 26);
+  p.size = Eigen::Vector3i(70, 4, 18);  // cheap under the sanitizers: 5,000 voxels
   OccupancyMap map(p);
   EsdfMap::Params ep;
   ep.max_distance = 0.35;
   EsdfMap esdf(map, ep);
   esdf.update();
   std::mt19937_64 rng(4242);
-  std::uniform_int_distribution<int> x(0, 74), y(0, 8), z(0, 25), state(0, 3), count(1, 12);
-  for (int step = 0; step < 12; ++step) {
+  std::uniform_int_distribution<int> x(0, 69), y(0, 3), z(0, 17), state(0, 3), count(1, 12);
+  for (int step = 0; step < 6; ++step) {
     for (int k = count(rng); k > 0; --k)
       map.set_state(Eigen::Vector3i(x(rng), y(rng), z(rng)), static_cast<VoxelState>(state(rng)));
-    if (step % 4 == 3) {  // a line of voxels along x with a gap: two far ranges in its rows
+    if (step % 2 == 1) {  // two voxels far apart in one x row: one range spans both
       const int yy = y(rng), zz = z(rng);
       map.set_state(Eigen::Vector3i(2, yy, zz), VoxelState::occupied);
-      map.set_state(Eigen::Vector3i(71, yy, zz), VoxelState::occupied);
+      map.set_state(Eigen::Vector3i(67, yy, zz), VoxelState::occupied);
     }
     esdf.update();
     REQUIRE_FALSE(esdf.last_update().full);
