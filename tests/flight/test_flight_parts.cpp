@@ -274,6 +274,28 @@ TEST_CASE("the braking profile switches exactly and ends at rest with zero accel
   CHECK(detail::BrakingProfile(0.0, 0.0, 2.0, 50.0).at(1.0) == 0.0);
 }
 
+TEST_CASE("a stop along a stop that overshoots its rest point goes on forwards", "[flight][stop]") {
+  // A short hard stop along x from 2 m/s whose end overshoots by 1 cm and comes back (as a
+  // stop's fit does); a softer stop from its start needs more room than it has. The path
+  // used to continue along its last chord, backwards: the stop then braked through its own
+  // start to x = -0.25 m with |a| 35 m/s^2.
+  const double xs[8] = {-0.2, 0.0, 0.2, 0.34, 0.40, 0.39, 0.39, 0.39};
+  Eigen::Matrix3Xd q(3, 8);
+  for (int i = 0; i < 8; ++i) q.col(i) << xs[i], 0.0, 1.0;
+  const TimedTrajectory along{UniformBSpline<double, 3>(q, 0.1), 0.0};
+  REQUIRE(along.at(along.end_time() - 0.05).velocity.x() < 0.0);  // it does turn back
+  const State<double> start = along.at(0.0).state();
+  const StopResult s =
+      make_stop_trajectory(OpenSpace{}, start, &along, 0.0, StopParams{}, TrajectoryCheckParams{});
+  INFO(s.message);
+  CHECK(s.status == Status::success);
+  CHECK(s.check.max_acceleration <= StopParams{}.max_acceleration);
+  for (double t = 0.0; t <= s.trajectory.end_time(); t += 0.005)
+    CHECK(s.trajectory.at(t).velocity.dot(start.velocity) >= -1e-9);
+  // v^2 / (2 D) = 1 m at 2 m/s^2, along +x.
+  CHECK(s.trajectory.at(s.trajectory.end_time()).position.x() > 0.9);
+}
+
 TEST_CASE("a stop from rest holds the position", "[flight][stop]") {
   State<double> rest;
   rest.position << 2.0, -1.0, 1.5;

@@ -127,7 +127,10 @@ class ArcLengthPath {
  private:
   /// One more chord of `along`, 20 ms on: 4 cm at 2 m/s, where a plan's curvature radius
   /// (>= 1 m) makes the chord's arc-length error below 0.1 mm. Ends the sampling at the
-  /// trajectory's end or past max_length.
+  /// trajectory's end, past max_length, or where `along` turns back: a stop's fit overshoots
+  /// its rest point by millimetres and returns, and a path that went on along that last chord
+  /// sent a longer stop braking along it backwards, through the start (the path ends before
+  /// the turn instead, and goes on straight in the direction of motion).
   void extend() const {
     constexpr double step = 0.02;  // s
     const double end = along_->end_time();
@@ -135,6 +138,10 @@ class ArcLengthPath {
     const Eigen::Vector3d p = along_->spline.position(t_ - along_->start_time);
     const double ds = (p - points_.back()).norm();
     if (ds > 1e-12) {
+      if ((p - points_.back()).dot(direction_) < 0.0) {
+        along_ = nullptr;
+        return;
+      }
       direction_ = (p - points_.back()) / ds;
       points_.push_back(p);
       lengths_.push_back(lengths_.back() + ds);
