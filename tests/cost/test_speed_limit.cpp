@@ -60,10 +60,11 @@ TEST_CASE("speed limit camera form: the blur and stopping formulas at the survey
   const SpeedLimit<double> l = camera_limit();
   // v_blur = blur_px d / (t_exp f) = 2 d / (0.002 447).
   CHECK(l.blur_speed(0.5) == Approx(2.0 * 0.5 / (0.002 * 447.0)));
-  // v_stop solves v t_r + v^2 / (2 a) = d - r: d = 0.5, r = 0.2, t_r = 0.2, a = 2.
+  // v_stop solves v t_r + v^2 / (2 a) = d - r: d = 0.5, r = 0.2, t_r = 0.25, a = 2.
   double slope;
+  CHECK(l.reaction_s == 0.25);
   const double stop = l.stopping_speed(0.5, &slope);
-  CHECK(stop * 0.2 + stop * stop / 4.0 == Approx(0.3));
+  CHECK(stop * 0.25 + stop * stop / 4.0 == Approx(0.3));
   CHECK(l.stopping_speed(0.2, &slope) == 0.0);
   CHECK(l.stopping_speed(0.1, &slope) == 0.0);
   CHECK(l(0.1) == 0.0);  // inside the drone radius: stop

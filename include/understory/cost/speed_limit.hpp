@@ -58,9 +58,10 @@ struct SpeedLimitParams {
   /// view, 424 / tan(43.5 deg) = 447 px.
   double focal_px = 447.0;
   double blur_px = 2.0;  ///< px, the largest motion blur allowed
-  /// s, reaction time of the stopping bound: a camera frame (1/15 s) plus a replanning period
-  /// (0.1 s) of the simulated stack, rounded up to 0.2 s.
-  double reaction_s = 0.2;
+  /// s, reaction time of the stopping bound: a camera frame (1/15 s), a replanning period
+  /// (0.1 s) and a plan's latency (PlannerParams::time_budget, 0.05 s) of the simulated
+  /// stack, 0.217 s, rounded up to 0.25 s.
+  double reaction_s = 0.25;
   /// m/s^2, braking deceleration of the stopping bound; <= 0: the planner's a_max.
   double brake_acceleration = 0.0;
   double smoothing = 0.1;  ///< m/s, w of the soft minimum (v_limit is at most w/2 below the min)
@@ -88,7 +89,7 @@ struct SpeedLimit {
   Scalar v_far = Scalar(2.0);   ///< m/s: profile's speed at d_far, camera's cap v_cap
   Scalar d_far = Scalar(1.0);   ///< m (profile)
   Scalar blur_gain = Scalar(2.0 * 500.0 / 447.0);  ///< 1/s: blur_px / (t_exp f)
-  Scalar reaction_s = Scalar(0.2);                 ///< s (camera)
+  Scalar reaction_s = Scalar(0.25);                ///< s (camera)
   Scalar brake_acceleration = Scalar(2.0);         ///< m/s^2 (camera)
   Scalar standoff = Scalar(0.2);                   ///< m, r of the stopping bound (camera)
   Scalar smoothing = Scalar(0.1);                  ///< m/s (camera)

@@ -102,7 +102,7 @@ struct PlannerParams {
   /// A survey flight whose speed a user can state as a bound (docs/speed_limit.md): the
   /// clearance_bounded policy with the camera-derived limit at its defaults (a RealSense
   /// D435-like depth imager, 1/500 s exposure, 447 px focal length, 2 px of allowed blur;
-  /// stopping from a 0.2 s reaction at a_max = 2 m/s^2 before the 0.2 m drone radius),
+  /// stopping from a 0.25 s reaction at a_max = 2 m/s^2 before the 0.2 m drone radius),
   /// capped at S_max = 2 m/s, the rest of the paper's Table 1 unchanged.
   /// Guarantees, for every trajectory plan() returns as a success: |v(t)| <= 1.05 v_limit(d)
   /// at every post-check sample (0.01 s), with d the planner's distance field (its map), after
