@@ -3,11 +3,13 @@
 // for every obstacle speed x S_max x planner mode, on the same seeds for every mode.
 //
 //   bench_moving [--seeds N] [--jobs J] [--csv FILE] [--md FILE] [--world open|sparse]
-//                [--modes baseline,predictive]
+//                [--modes baseline,predictive] [--map perfect|occupancy]
 //
 // Modes: baseline (every hit into the static map, the paper's planner) and predictive (cube hits
 // tracked, the planner given a DynamicField from the simulation time), FlightParams::
-// moving_obstacle_mode.
+// moving_obstacle_mode. --map: the local map (FlightParams::map_source): perfect (the default:
+// every camera hit into a VoxelEsdf) or occupancy (the noisy depth camera into an
+// OccupancyMap + EsdfMap, issue 17: rays clear the cube's trail), for the reference flights too.
 //
 // Writes one CSV row per flight and a Markdown table (docs/reproduction.md, "Moving obstacles
 // (issue 9)"). Progress goes to stderr, the wall time at the end. Deterministic for given
@@ -52,8 +54,11 @@ struct Row {
   understory::FlightResult r;  // samples dropped after the run
 };
 
+understory::MapSource g_map_source = understory::MapSource::perfect_hits;  // --map
+
 understory::FlightParams flight_params(double s_max) {
   understory::FlightParams params;
+  params.map_source = g_map_source;
   params.planner.s_max = s_max;
   params.planner.v_max = s_max;
   return params;
@@ -109,7 +114,8 @@ double median(std::vector<double> v) {
 
 int main(int argc, char** argv) {
   int seeds = 20, jobs = 2;
-  std::string csv_path = "moving.csv", md_path = "moving.md", world_arg = "open", modes_arg = "all";
+  std::string csv_path = "moving.csv", md_path = "moving.md", world_arg = "open", modes_arg = "all",
+              map_arg = "perfect";
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--seeds"))
       seeds = std::atoi(argv[i + 1]);
@@ -123,10 +129,18 @@ int main(int argc, char** argv) {
       world_arg = argv[i + 1];
     else if (!std::strcmp(argv[i], "--modes"))
       modes_arg = argv[i + 1];
+    else if (!std::strcmp(argv[i], "--map"))
+      map_arg = argv[i + 1];
     else {
       std::fprintf(stderr, "unknown option %s\n", argv[i]);
       return 2;
     }
+  }
+  if (map_arg == "occupancy") {
+    g_map_source = understory::MapSource::occupancy_map;
+  } else if (map_arg != "perfect") {
+    std::fprintf(stderr, "--map: perfect or occupancy\n");
+    return 2;
   }
   if (seeds < 1 || jobs < 1 || (world_arg != "open" && world_arg != "sparse")) {
     std::fprintf(stderr, "--seeds and --jobs must be >= 1, --world open or sparse\n");
@@ -215,7 +229,7 @@ int main(int argc, char** argv) {
   }
 
   std::ofstream md(md_path);
-  md << "World: " << world_arg << "; seeds 1.." << seeds
+  md << "World: " << world_arg << "; map: " << map_arg << "; seeds 1.." << seeds
      << " per cell, the same seeds (scenarios) for every mode. Success = goal reached, no "
         "contact with trunks, ground or the cube (true geometry at the true time, drone radius "
         "0.2 m). Cube clearance: minimum / median over the cell's flights of each flight's "
