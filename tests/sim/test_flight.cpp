@@ -1,6 +1,9 @@
 #include <catch2/catch.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <functional>
+#include <limits>
 
 #include "understory/sim/flight.hpp"
 #include "understory/sim/forest.hpp"
@@ -88,6 +91,54 @@ TEST_CASE("depth outliers inside the drone radius never become an obstacle at th
   CHECK(r.status == understory::Status::success);
   CHECK(in_collision == 0);
   CHECK(r.stop_guarantee_violations == 0);
+}
+
+TEST_CASE("the local map holds the ground the camera sees, on both map sources",
+          "[sim][flight][map]") {
+  // The window's default floor (map_min_z = -1 m) lies above the presets' ground (-1.5 m): fly()
+  // lowers it to ground_margin_m under the ground. A window that stops above the ground reads
+  // the space down to it as free, and a plan that went under an obstacle flew into the ground
+  // (tests/sim/test_moving_flight.cpp, the predictive crossing, with the preconditioned back
+  // end: z = -1.3 m and falling at 5.5 s).
+  const understory::World open({}, -1.5);
+  for (const auto source :
+       {understory::MapSource::perfect_hits, understory::MapSource::occupancy_map}) {
+    for (const double margin : {0.5, -1.0}) {
+      FlightParams params;
+      params.map_source = source;
+      params.ground_margin_m = margin;
+      params.planner.s_max = params.planner.v_max = 1.0;
+      params.time_limit_s = 3.0;
+      // The map's distance at the ground 4 m ahead of the drone (the camera, 1.5 m above the
+      // ground with a 58 deg vertical view, sees it from 2.7 m on), after the first second.
+      double worst = -1.0;
+      params.cycle_observer = [&](double t, const understory::CycleReport&,
+                                  const understory::FlightManager&,
+                                  const std::function<double(const Eigen::Vector3d&)>& map_distance,
+                                  const understory::State<double>& state) {
+        if (t < 1.0) return;
+        const Eigen::Vector3d ground(state.position.x() + 4.0, state.position.y(), -1.45);
+        worst = std::max(worst, map_distance(ground));
+      };
+      const FlightResult r = understory::fly(open, kStart, Eigen::Vector3d(8.0, 0.0, 0.0), params);
+      INFO("source " << static_cast<int>(source) << ", margin " << margin << " m: map distance "
+                     << worst << " m at the ground");
+      REQUIRE(r.status == understory::Status::success);
+      REQUIRE(worst >= 0.0);
+      if (margin >= 0.0)
+        CHECK(worst <= params.planner.drone_radius);  // the ground is an obstacle in the map
+      else
+        CHECK(worst > 1.0);  // the window as given: free space down to the ground and below
+    }
+  }
+  // Parameters: a NaN or infinite margin is refused, not flown.
+  FlightParams bad;
+  bad.ground_margin_m = std::nan("");
+  CHECK(understory::fly(open, kStart, Eigen::Vector3d(8.0, 0.0, 0.0), bad).status ==
+        understory::Status::invalid_parameters);
+  bad.ground_margin_m = std::numeric_limits<double>::infinity();
+  CHECK(understory::fly(open, kStart, Eigen::Vector3d(8.0, 0.0, 0.0), bad).status ==
+        understory::Status::invalid_parameters);
 }
 
 TEST_CASE("the same seed flies the same flight", "[sim][flight]") {

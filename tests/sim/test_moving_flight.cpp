@@ -251,3 +251,22 @@ TEST_CASE("a predictive flight at 1 m/s obstacle, S_max 2 m/s avoids the cube", 
   for (std::size_t k = 0; k < r.samples.size(); ++k)
     REQUIRE(again.samples[k].state.position == r.samples[k].state.position);
 }
+
+TEST_CASE("the preconditioned back end crosses under the cube without touching the ground",
+          "[sim][moving]") {
+  // PlannerParams::precondition_back_end dodges the cube by going under it. While the map
+  // window's floor (-1 m) lay above the ground (-1.5 m) the ground was never mapped and this
+  // flight went down to z = -1.30 m at 5.49 s and crashed into it; with the ground in the map
+  // (FlightParams::ground_margin_m) it passes 1.5 m above it.
+  FlightParams f = flight_params(2.0);
+  f.planner.precondition_back_end = true;
+  const CrossingScenario s = timed_scenario(short_scenario(1.0, 2.0, 1), f);
+  f.moving_obstacle_mode = understory::MovingObstacleMode::predictive;
+  const FlightResult r = fly_scenario(s, f);
+  INFO("min clearance to trunks and ground " << r.metrics.min_clearance_m << " m, to the cube "
+                                             << r.min_moving_clearance_m << " m");
+  CHECK_FALSE(r.crashed);
+  CHECK(r.metrics.success);
+  CHECK(r.metrics.min_clearance_m >= f.metrics.drone_radius_m);
+  CHECK(r.min_moving_clearance_m >= f.metrics.drone_radius_m);
+}

@@ -118,6 +118,14 @@ struct FlightParams {
   Eigen::Vector3i map_size = Eigen::Vector3i(100, 100, 45);
   double map_lookahead = 3.0;  ///< m
   double map_min_z = -1.0;     ///< z of the window's floor (m)
+  /// The window holds the world's ground: when the floor (map_min_z) is less than this far
+  /// (m) below the ground under the start, fly() lowers it to this far below, keeping the
+  /// window's top (map_size.z() grows), so that the camera's hits on the ground enter the map
+  /// (map_window_floor()). The ground is an obstacle like any other: a map whose floor lies
+  /// above it reads the space down to it as free (VoxelEsdf's OutsidePolicy::free below the
+  /// floor), and a plan that dodges an obstacle by going under it flies into the ground.
+  /// Negative: the window is used as given (the paper tables before issue 16 flew so).
+  double ground_margin_m = 0.5;
   /// Uneven ground: the goal is followed through waypoints this far apart (m, horizontal) at
   /// the mission's height above the ground, flown as a path (FlightManagerParams::
   /// follow_waypoint_path: the local goal is the point of the path at the horizon, no plan
@@ -223,6 +231,23 @@ struct FlightResult {
   std::vector<ReplanRecord> replan_log;  ///< one per replan, only with moving boxes
 };
 
+/// Lowers a map window's floor `floor_z` (m) to `margin_m` below the ground at `ground_z`
+/// (m) when it is higher, keeping the window's top: `size_z` (voxels of `resolution_m`) grows
+/// to cover it. Nothing changes for a floor already that low, a negative margin or a ground_z
+/// that is not finite (no ground). fly() applies it with FlightParams::ground_margin_m and the
+/// ground under the start.
+inline void map_window_floor(double ground_z, double margin_m, double resolution_m, double& floor_z,
+                             int& size_z) {
+  if (!(margin_m >= 0.0) || !std::isfinite(ground_z)) return;
+  const double lowest = ground_z - margin_m;
+  // A floor already there up to rounding (the presets' start.z() - 2.0 over a ground 1.5 m
+  // under the start) stays bit for bit: its voxel lattice, and so its flights, are unchanged.
+  if (!(lowest < floor_z - 1e-9)) return;
+  const double top = floor_z + size_z * resolution_m;
+  floor_z = lowest;
+  size_z = static_cast<int>(std::ceil((top - floor_z) / resolution_m - 1e-9));
+}
+
 namespace detail {
 /// The simulation's own check of the stop guarantee after a cycle: the manager's trajectory,
 /// sampled every 10 ms from `now` until it is at rest, keeps every sample at least
@@ -268,7 +293,8 @@ inline FlightResult fly(const World& world_in, const std::vector<MovingBox<doubl
     }
   }
   if (!(params.sim_step_s > 0) || !(params.replan_rate_hz > 0) || !(params.time_limit_s > 0) ||
-      !(params.terrain_waypoint_spacing_m > 0) || !(params.terrain_waypoint_radius_m >= 0)) {
+      !(params.terrain_waypoint_spacing_m > 0) || !(params.terrain_waypoint_radius_m >= 0) ||
+      !std::isfinite(params.ground_margin_m)) {
     out.status = Status::invalid_parameters;
     return out;
   }
@@ -347,15 +373,21 @@ inline FlightResult fly(const World& world_in, const std::vector<MovingBox<doubl
   });
   DepthCamera<double> camera(params.camera);
   Tracker<double> tracker(params.tracker);
+  // The window holds the ground under the start (FlightParams::ground_margin_m).
+  double map_min_z = params.map_min_z;
+  Eigen::Vector3i map_size = params.map_size;
+  if (world_in.ground())
+    map_window_floor(world_in.ground_height(start.x(), start.y()), params.ground_margin_m,
+                     params.planner.resolution, map_min_z, map_size.z());
   typename VoxelEsdf<double>::Params map_params;
   map_params.resolution = params.planner.resolution;
-  map_params.size = params.map_size;
+  map_params.size = map_size;
   VoxelEsdf<double> map(map_params);
   if (map.status() != Status::success) {
     out.status = map.status();
     return out;
   }
-  const Eigen::Vector3d map_extent = params.map_size.cast<double>() * map_params.resolution;
+  const Eigen::Vector3d map_extent = map_size.cast<double>() * map_params.resolution;
   auto window_origin = [&](const Eigen::Vector3d& p) {
     Eigen::Vector3d ahead = goal - p;
     ahead.z() = 0.0;
@@ -363,7 +395,7 @@ inline FlightResult fly(const World& world_in, const std::vector<MovingBox<doubl
     Eigen::Vector3d centre = p;
     if (n > 1e-9) centre += ahead * (std::min(n, params.map_lookahead) / n);
     Eigen::Vector3d origin = centre - 0.5 * map_extent;
-    origin.z() = params.map_min_z;
+    origin.z() = map_min_z;
     if (world_in.ground() && !world_in.ground()->is_plane())
       origin.z() += world_in.ground_height(centre.x(), centre.y()) -
                     world_in.ground_height(start.x(), start.y());
@@ -385,7 +417,7 @@ inline FlightResult fly(const World& world_in, const std::vector<MovingBox<doubl
     OccupancyMap::Params op = params.occupancy_map;
     op.origin = map.params().origin;
     op.resolution = map_params.resolution;
-    op.size = params.map_size;
+    op.size = map_size;
     op.max_range = params.camera.range;
     // A return nearer to the camera than the drone radius would lie inside the vehicle (the
     // camera is at its centre): it can only be noise. DepthNoise draws its outliers uniform in

@@ -28,16 +28,12 @@ inline double sim_map_field_error(double resolution_m) {
 }
 
 /// Lowers the floor of fly()'s map window to 0.5 m below a flat ground at `ground_z` (m),
-/// keeping its top, so that the map holds the ground. The paper cells' window starts 0.5 m
-/// above the ground (FlightParams::map_min_z = -1 m over ground at -1.5 m): the planner never
-/// sees it, while a speed limit of the distance to every surface is judged against it too
-/// (docs/speed_limit.md). For the clearance-bounded flights; the paper tables keep the paper's
-/// window.
+/// keeping its top, so that the map holds the ground (map_window_floor with a 0.5 m margin).
+/// fly() does the same itself by default (FlightParams::ground_margin_m); this makes it
+/// explicit in the parameters, e.g. for a flight with ground_margin_m < 0 or a ground the
+/// world does not have.
 inline void map_the_ground(FlightParams& params, double ground_z) {
-  const double resolution = params.planner.resolution;
-  const double top = params.map_min_z + params.map_size.z() * resolution;
-  params.map_min_z = std::min(params.map_min_z, ground_z - 0.5);
-  params.map_size.z() = static_cast<int>(std::ceil((top - params.map_min_z) / resolution - 1e-9));
+  map_window_floor(ground_z, 0.5, params.planner.resolution, params.map_min_z, params.map_size.z());
 }
 
 struct SpeedLimitFlightMetrics {
