@@ -158,6 +158,40 @@ TEST_CASE("DistanceMemory: a point at exactly its last query's position is not q
   }
 }
 
+TEST_CASE("DistanceMemory: a control point its knot's distance proves clear is not queried",
+          "[cost]") {
+  // Evenly spaced control points on a line 0.75 m from a trunk's surface at the closest: every
+  // knot within d_thr0 = 1 m is active for J_e and J_ea (queried), every control point is
+  // beyond d_thr1 = 0.5 m. The knot p_i = (q_{i-1} + 4 q_i + q_{i+1}) / 6 is q_i here, so its
+  // fresh distance proves d(q_i) >= d(p_i) - |q_i - p_i| > 0.5 and J_c's query is saved, from
+  // the first evaluation on (before: one query per control point and one per knot).
+  PrimitiveField<double> field;
+  field.primitives.push_back({Eigen::Vector3d(2.0, 0.9, 0.0), 0.15, true});
+  ControlPoints<double, 3> q(3, 16);
+  for (int i = 0; i < 16; ++i) q.col(i) << 0.25 * i, 0.0, 0.5;
+  CostParams<double> params;
+  params.fixed_end = 3;
+  const TotalCost<double> cost(params);
+  std::size_t calls_with = 0, calls_without = 0;
+  DistanceMemory<double> memory;
+  ControlPoints<double, 3> g_with, g_without;
+  const double f_with =
+      cost.evaluate(Counted{&field, &calls_with}, q, 0.3, g_with, nullptr, &memory);
+  const double f_without = cost.evaluate(Counted{&field, &calls_without}, q, 0.3, g_without);
+  CHECK(f_with == f_without);
+  CHECK((g_with.array() == g_without.array()).all());
+  CHECK(memory.cross_points == 16 - 4);  // control points 3 .. n - 2
+  CHECK(2 * calls_with == calls_without);
+  // Moved to 0.3 m from the trunk, the control points near it are queried again (J_c active).
+  std::size_t calls_near = 0;
+  ControlPoints<double, 3> q_near = q;
+  q_near.row(1).setConstant(0.45);
+  DistanceMemory<double> fresh;
+  cost.evaluate(Counted{&field, &calls_near}, q_near, 0.3, g_with, nullptr, &fresh);
+  CHECK(fresh.cross_points < 16 - 4);
+  CHECK(2 * calls_near > calls_without);
+}
+
 TEST_CASE("JerkPreconditioner: L L^T is J_s's Hessian plus mu I, and its solves invert it",
           "[cost]") {
   const Eigen::Index n = 14, first = 3, m = n - 6;

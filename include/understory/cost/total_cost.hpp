@@ -15,7 +15,11 @@
 // whose bound clears d_thr0 has J_e = J_ea = 0 and no gradient (both are exactly zero above
 // their threshold: threshold_penalty), so neither needs a query. The skipped terms are zero,
 // not small: the value and gradient are bit for bit those of the evaluation without memory,
-// for any field with |grad d| <= L (the contract's L = 1, docs/fields.md).
+// for any field with |grad d| <= L (the contract's L = 1, docs/fields.md). A control point is
+// also proven clear by its knot's distance in the same evaluation (queried, reused or the
+// knot's own bound): d(q_i) >= d(p_i) - L |q_i - p_i|, and |q_i - p_i| = dt^2 |a_i| / 6 is
+// centimetres, so a knot beyond ~0.53 m (queried because J_e's d_thr0 is 1 m) spares J_c's
+// query at q_i (the knot is evaluated first; the sums are the same, each term has its own).
 //
 // Exact reuse: a point or knot at bit for bit the position of its last query (the fixed end
 // points, a retry's first evaluation at the previous optimum) takes the remembered d, grad d
@@ -52,12 +56,14 @@ struct DistanceMemory {
   Eigen::Matrix<Scalar, 9, Eigen::Dynamic> knot_h;           ///< Hessian at knot_at, column-major
   std::size_t skipped_points = 0, skipped_knots = 0;         ///< queries saved, since reset()
   std::size_t reused_points = 0, reused_knots = 0;  ///< of which exact reuses (same position)
+  /// Of skipped_points, those proven clear by their knot's distance (header comment).
+  std::size_t cross_points = 0;
 
   /// Forgets every distance and sizes the memory for n control points (allocates only when
   /// n changes). A failed allocation (std::bad_alloc, propagated) leaves the memory empty
   /// and valid (resize_buffer), so the next reset() works.
   void reset(Eigen::Index n) {
-    skipped_points = skipped_knots = reused_points = reused_knots = 0;
+    skipped_points = skipped_knots = reused_points = reused_knots = cross_points = 0;
     resize_buffer(point_at, 3, n);
     resize_buffer(knot_at, 3, n);
     resize_buffer(point_g, 3, n);
@@ -137,27 +143,12 @@ class TotalCost {
       terms.feasibility += detail::limit_penalty(knot.a, params_.a_max, w.feasibility, adj.d_a);
       if (i >= 3) {
         const Vector3<Scalar> q_i = q.col(i);
-        if (memory &&
-            memory->clears(memory->point_at, memory->point_d, i, q_i, params_.collision_distance)) {
-          ++memory->skipped_points;
-        } else if (memory && memory->same_point(memory->point_at, memory->point_d, i, q_i)) {
-          ++memory->skipped_points;
-          ++memory->reused_points;
-          terms.collision += CollisionCost<Scalar>::point_term_from(
-              memory->point_d[i], memory->point_g.col(i), i, params_, all, gradient, w.collision);
-        } else {
-          Scalar d_point;
-          Vector3<Scalar> g_point;
-          terms.collision += CollisionCost<Scalar>::point_term(
-              field, q, i, dt, params_, all, gradient, w.collision, &d_point, &g_point);
-          if (memory) {
-            memory->point_at.col(i) = q_i;
-            memory->point_d[i] = d_point;
-            memory->point_g.col(i) = g_point;
-          }
-        }
+        // The knot first: its distance, when known at this position, also bounds d(q_i).
+        Scalar knot_d_now = -std::numeric_limits<Scalar>::infinity();
         if (memory && memory->clears(memory->knot_at, memory->knot_d, i, knot.p, knot_activation)) {
           ++memory->skipped_knots;
+          knot_d_now =
+              memory->knot_d[i] - memory->lipschitz * (knot.p - memory->knot_at.col(i)).norm();
           // Beyond J_l's activation distance its value depends on knot.v alone (d = +inf).
           if (w.speed_limit != Scalar(0))
             terms.speed_limit += SpeedLimitCost<Scalar>::knot_term(
@@ -177,6 +168,7 @@ class TotalCost {
             const Scalar t = detail::knot_field_time(params_, i, dt);
             d = detail::distance_with_hessian_at(field, knot.p, t, params_.speed_distance, g, h);
           }
+          knot_d_now = d;
           terms.speed += SpeedCost<Scalar>::knot_term(knot, params_, d, g, h, w.speed, adj);
           terms.acceleration +=
               AccelerationCost<Scalar>::knot_term(knot, params_, d, g, w.acceleration, adj);
@@ -189,6 +181,32 @@ class TotalCost {
             memory->knot_d[i] = d;
             memory->knot_g.col(i) = g;
             Eigen::Map<Matrix3<Scalar>>(memory->knot_h.col(i).data()) = h;
+          }
+        }
+        if (memory &&
+            memory->clears(memory->point_at, memory->point_d, i, q_i, params_.collision_distance)) {
+          ++memory->skipped_points;
+        } else if (memory && memory->lipschitz > Scalar(0) &&
+                   knot_d_now - memory->lipschitz * (q_i - knot.p).norm() >
+                       params_.collision_distance + Scalar(1e-9)) {
+          // The knot's distance, just queried at the same field time, proves d(q_i) above
+          // d_thr1: J_c is zero there (|q_i - p_i| = dt^2 |a_i| / 6, centimetres).
+          ++memory->skipped_points;
+          ++memory->cross_points;
+        } else if (memory && memory->same_point(memory->point_at, memory->point_d, i, q_i)) {
+          ++memory->skipped_points;
+          ++memory->reused_points;
+          terms.collision += CollisionCost<Scalar>::point_term_from(
+              memory->point_d[i], memory->point_g.col(i), i, params_, all, gradient, w.collision);
+        } else {
+          Scalar d_point;
+          Vector3<Scalar> g_point;
+          terms.collision += CollisionCost<Scalar>::point_term(
+              field, q, i, dt, params_, all, gradient, w.collision, &d_point, &g_point);
+          if (memory) {
+            memory->point_at.col(i) = q_i;
+            memory->point_d[i] = d_point;
+            memory->point_g.col(i) = g_point;
           }
         }
       }
