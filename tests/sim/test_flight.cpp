@@ -95,11 +95,11 @@ TEST_CASE("depth outliers inside the drone radius never become an obstacle at th
 
 TEST_CASE("the local map holds the ground the camera sees, on both map sources",
           "[sim][flight][map]") {
-  // The window's default floor (map_min_z = -1 m) lies above the presets' ground (-1.5 m): fly()
-  // lowers it to ground_margin_m under the ground. A window that stops above the ground reads
-  // the space down to it as free, and a plan that went under an obstacle flew into the ground
-  // (tests/sim/test_moving_flight.cpp, the predictive crossing, with the preconditioned back
-  // end: z = -1.3 m and falling at 5.5 s).
+  // The window's default floor (map_min_z = -1 m) lies above the presets' ground (-1.5 m):
+  // with ground_margin_m >= 0 fly() lowers it to that margin under the ground. A window that stops
+  // above the ground reads the space down to it as free, and a plan that went under an obstacle
+  // flew into the ground (tests/sim/test_moving_flight.cpp, the predictive crossing, with the
+  // preconditioned back end: z = -1.3 m and falling at 5.5 s).
   const understory::World open({}, -1.5);
   for (const auto source :
        {understory::MapSource::perfect_hits, understory::MapSource::occupancy_map}) {

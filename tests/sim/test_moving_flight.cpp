@@ -256,10 +256,11 @@ TEST_CASE("the preconditioned back end crosses under the cube without touching t
           "[sim][moving]") {
   // PlannerParams::precondition_back_end dodges the cube by going under it. While the map
   // window's floor (-1 m) lay above the ground (-1.5 m) the ground was never mapped and this
-  // flight went down to z = -1.30 m at 5.49 s and crashed into it; with the ground in the map
-  // (FlightParams::ground_margin_m) it passes 1.5 m above it.
+  // flight went down to z = -1.30 m at 5.49 s and crashed into it (ground_margin_m < 0, the
+  // default); with the ground in the map (ground_margin_m = 0.5) it passes 1.5 m above it.
   FlightParams f = flight_params(2.0);
   f.planner.precondition_back_end = true;
+  f.ground_margin_m = 0.5;
   const CrossingScenario s = timed_scenario(short_scenario(1.0, 2.0, 1), f);
   f.moving_obstacle_mode = understory::MovingObstacleMode::predictive;
   const FlightResult r = fly_scenario(s, f);

@@ -118,14 +118,17 @@ struct FlightParams {
   Eigen::Vector3i map_size = Eigen::Vector3i(100, 100, 45);
   double map_lookahead = 3.0;  ///< m
   double map_min_z = -1.0;     ///< z of the window's floor (m)
-  /// The window holds the world's ground: when the floor (map_min_z) is less than this far
-  /// (m) below the ground under the start, fly() lowers it to this far below, keeping the
-  /// window's top (map_size.z() grows), so that the camera's hits on the ground enter the map
-  /// (map_window_floor()). The ground is an obstacle like any other: a map whose floor lies
-  /// above it reads the space down to it as free (VoxelEsdf's OutsidePolicy::free below the
-  /// floor), and a plan that dodges an obstacle by going under it flies into the ground.
-  /// Negative: the window is used as given (the paper tables before issue 16 flew so).
-  double ground_margin_m = 0.5;
+  /// The window holds the world's ground: with a margin >= 0, when the floor (map_min_z) is
+  /// less than this far (m) below the ground under the start, fly() lowers it to this far
+  /// below, keeping the window's top (map_size.z() grows), so that the camera's hits on the
+  /// ground enter the map (map_window_floor()). A window whose floor lies above the ground
+  /// reads the space down to it as free (VoxelEsdf's OutsidePolicy::free below the floor), and
+  /// a plan that dodges an obstacle by going under it can fly into the ground (the
+  /// preconditioned back end did, docs/simulation.md). Negative (the default, the paper
+  /// tables' window): the window as given. 0.5 m is what map_the_ground() uses; as the
+  /// default it moved 163 of the 300 paper-cell flights and lost one (docs/performance.md,
+  /// "Query economy", session 7), so it is opt-in until that is decided.
+  double ground_margin_m = -1.0;
   /// Uneven ground: the goal is followed through waypoints this far apart (m, horizontal) at
   /// the mission's height above the ground, flown as a path (FlightManagerParams::
   /// follow_waypoint_path: the local goal is the point of the path at the horizon, no plan
