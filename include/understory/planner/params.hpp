@@ -89,10 +89,11 @@ struct PlannerParams {
   double field_lipschitz = 1.0;
   /// Back end on y = L^T x, L L^T = J_s's Hessian + Planner::kPreconditionerShift I
   /// (cost/jerk_preconditioner.hpp): about 5x fewer cost evaluations and field queries per
-  /// plan (docs/performance.md, "Query economy"), with different plans. Off by default: it
-  /// reaches further from the initial fit, and in a test flight whose map window does not
-  /// hold the ground (tests/sim/test_moving_flight.cpp, the predictive 1 m/s crossing) it
-  /// dives under the obstacle into that ground; with the ground mapped the flight passes.
+  /// plan (docs/performance.md, "Query economy"), with different plans (it stops later,
+  /// further from the initial fit). Off by default: over the paper cells it flew 299 of 300
+  /// flights; in the other (dense, 3 m/s, seed 44) every plan failed once a collision retry
+  /// had started from a candidate that passes through a trunk between two control points,
+  /// where J_c (read at the control points) is zero and a raised weight cannot pull it out.
   bool precondition_back_end = false;
   SpeedPolicy speed_policy = SpeedPolicy::paper;  ///< see SpeedPolicy
   /// v_limit(d) of the clearance_bounded policy (cost/speed_limit.hpp); unused by `paper`.
