@@ -3,13 +3,18 @@
 // for every obstacle speed x S_max x planner mode, on the same seeds for every mode.
 //
 //   bench_moving [--seeds N] [--jobs J] [--csv FILE] [--md FILE] [--world open|sparse]
-//                [--modes baseline,predictive] [--map perfect|occupancy]
+//                [--modes baseline,predictive] [--map perfect|occupancy] [--ground-margin M]
 //
 // Modes: baseline (every hit into the static map, the paper's planner) and predictive (cube hits
 // tracked, the planner given a DynamicField from the simulation time), FlightParams::
 // moving_obstacle_mode. --map: the local map (FlightParams::map_source): perfect (the default:
 // every camera hit into a VoxelEsdf) or occupancy (the noisy depth camera into an
 // OccupancyMap + EsdfMap, issue 17: rays clear the cube's trail), for the reference flights too.
+// --ground-margin: FlightParams::ground_margin_m, 0.5 m by default here, so that the map window
+// holds the ground 1.5 m below the flight (the window's default floor at -1 m lies above it, the
+// space below read as free, and the predictive planner dodged the cube by diving into the
+// ground: 57 of 73 failures at 201ba75); -1 flies the window as given (the tables before
+// session 7).
 //
 // Writes one CSV row per flight and a Markdown table (docs/reproduction.md, "Moving obstacles
 // (issue 9)"). Progress goes to stderr, the wall time at the end. Deterministic for given
@@ -55,10 +60,12 @@ struct Row {
 };
 
 understory::MapSource g_map_source = understory::MapSource::perfect_hits;  // --map
+double g_ground_margin_m = 0.5;                                            // --ground-margin
 
 understory::FlightParams flight_params(double s_max) {
   understory::FlightParams params;
   params.map_source = g_map_source;
+  params.ground_margin_m = g_ground_margin_m;
   params.planner.s_max = s_max;
   params.planner.v_max = s_max;
   return params;
@@ -131,6 +138,8 @@ int main(int argc, char** argv) {
       modes_arg = argv[i + 1];
     else if (!std::strcmp(argv[i], "--map"))
       map_arg = argv[i + 1];
+    else if (!std::strcmp(argv[i], "--ground-margin"))
+      g_ground_margin_m = std::atof(argv[i + 1]);
     else {
       std::fprintf(stderr, "unknown option %s\n", argv[i]);
       return 2;
