@@ -463,6 +463,30 @@ class EsdfMap {
     }
   };
 
+  // Gathers `width` neighbouring lines of `len` inputs each (line x starts at first + x and
+  // steps by `stride`: a y line or a z column of the pass `src` and of obstacle_) into tile_
+  // and tile_obstacle_, one contiguous line per x, and runs the capped transform on each for
+  // the outputs [out_lo, out_hi] of the line.
+  template <typename T>
+  void transform_tile(const T* src, std::size_t first, std::size_t stride, int len, int width,
+                      int out_lo, int out_hi) {
+    const std::size_t ulen = static_cast<std::size_t>(len);
+    std::int32_t* const tile = tile_.data();
+    std::uint8_t* const tile_obstacle = tile_obstacle_.data();
+    for (std::size_t q = 0; q < ulen; ++q) {
+      const std::size_t i = first + q * stride;
+      const T* line_src = src + i;
+      const std::uint8_t* osrc = obstacle_.data() + i;
+      for (int x = 0; x < width; ++x) {
+        tile[static_cast<std::size_t>(x) * ulen + q] = line_src[x];
+        tile_obstacle[static_cast<std::size_t>(x) * ulen + q] = osrc[x];
+      }
+    }
+    for (int x = 0; x < width; ++x)
+      capped_line(tile + static_cast<std::size_t>(x) * ulen,
+                  tile_obstacle + static_cast<std::size_t>(x) * ulen, len, out_lo, out_hi);
+  }
+
   // Reruns the y pass on the y lines x0 .. x1 - 1 of slab z for the outputs within reach of
   // the changed inputs [lo, hi]: gathered as a tile (contiguous x runs of each row), each line
   // transformed, the outputs that changed (or whose voxel is a seed) written back and their
@@ -475,20 +499,8 @@ class EsdfMap {
     const int len = to - from + 1, width = x1 - x0;
     const std::size_t ulen = static_cast<std::size_t>(len);
     std::int32_t* const tile = tile_.data();
-    std::uint8_t* const tile_obstacle = tile_obstacle_.data();
-    for (int y = from; y <= to; ++y) {
-      const std::size_t i = index(x0, y, z);
-      const T* src = x_pass(T{}).data() + i;
-      const std::uint8_t* osrc = obstacle_.data() + i;
-      const std::size_t q = static_cast<std::size_t>(y - from);
-      for (int x = 0; x < width; ++x) {
-        tile[static_cast<std::size_t>(x) * ulen + q] = src[x];
-        tile_obstacle[static_cast<std::size_t>(x) * ulen + q] = osrc[x];
-      }
-    }
-    for (int x = 0; x < width; ++x)
-      capped_line(tile + static_cast<std::size_t>(x) * ulen,
-                  tile_obstacle + static_cast<std::size_t>(x) * ulen, len, a - from, b - from);
+    transform_tile(x_pass(T{}).data(), index(x0, from, z), index(0, 1, 0), len, width, a - from,
+                   b - from);
     stats_.y_voxels += static_cast<std::size_t>(width) * ulen;
     const std::size_t unx = static_cast<std::size_t>(size_.x());
     for (int y = a; y <= b; ++y) {
@@ -523,20 +535,9 @@ class EsdfMap {
     const int len = to - from + 1, width = x1 - x0;
     const std::size_t ulen = static_cast<std::size_t>(len);
     std::int32_t* const tile = tile_.data();
-    std::uint8_t* const tile_obstacle = tile_obstacle_.data();
-    for (int z = from; z <= to; ++z) {
-      const std::size_t i = index(x0, y, z);
-      const T* src = y_pass(T{}).data() + i;
-      const std::uint8_t* osrc = obstacle_.data() + i;
-      const std::size_t q = static_cast<std::size_t>(z - from);
-      for (int x = 0; x < width; ++x) {
-        tile[static_cast<std::size_t>(x) * ulen + q] = src[x];
-        tile_obstacle[static_cast<std::size_t>(x) * ulen + q] = osrc[x];
-      }
-    }
-    for (int x = 0; x < width; ++x)
-      capped_line(tile + static_cast<std::size_t>(x) * ulen,
-                  tile_obstacle + static_cast<std::size_t>(x) * ulen, len, a - from, b - from);
+    transform_tile(y_pass(T{}).data(), index(x0, y, from), index(0, 0, 1), len, width, a - from,
+                   b - from);
+    const std::uint8_t* const tile_obstacle = tile_obstacle_.data();
     const float* const root = root_.data();
     for (int z = a; z <= b; ++z) {
       float* dst = distance_.data() + index(x0, y, z);
