@@ -9,9 +9,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <ctime>
 #include <vector>
 
+#include "brute_force_problems.hpp"
 #include "understory/field/cylinder_forest.hpp"
 #include "understory/frontend/goal_extension.hpp"
 #include "understory/search/astar.hpp"
@@ -230,6 +232,62 @@ void BM_FrontEndDenseLocal(benchmark::State& state) {
   spread.report(state);
 }
 BENCHMARK(BM_FrontEndDenseLocal)->Unit(benchmark::kMicrosecond);
+
+// Issue 16, the front half of a plan on the expensive field of bench_planner's
+// BM_PlanBruteForce (the same 200 problems): Planner::plan on each, twice, and the medians
+// over the calls of the stage times of PlanResult::timings (wall clock, ms): astar_p50_ms,
+// front_p50_ms (key waypoints + goal extension + speed profile + initial fits),
+// half_p50_ms (the two summed per plan), optim_p50_ms, and the thread CPU time of the whole
+// plan, cpu_p50_ms. Mean field queries per plan of the A* and the front end (deterministic)
+// from one untimed pass. Args: trees per hectare, PlannerParams::precondition_back_end.
+// Compiles against older commits too (bench_planner's problems, PlanResult::field_queries).
+void BM_FrontHalfBruteForce(benchmark::State& state) {
+  const auto problems = bench::make_brute_force_problems(double(state.range(0)));
+  understory::PlannerParams params;
+  params.precondition_back_end = state.range(1) != 0;
+  understory::Planner planner(params);
+  double q_astar = 0, q_keys = 0, q_ext = 0;
+  for (const auto& p : problems) {
+    const understory::PlanResult r = planner.plan(p.field, p.start, p.goal);
+    q_astar += double(r.field_queries.astar);
+    q_keys += double(r.field_queries.key_waypoints);
+    q_ext += double(r.field_queries.extension);
+  }
+  std::vector<double> astar, front, half, optim, cpu;
+  std::size_t k = 0;
+  for (auto _ : state) {
+    const auto& p = problems[k++ % problems.size()];
+    const double t0 = thread_cpu_us();
+    const understory::PlanResult r = planner.plan(p.field, p.start, p.goal);
+    cpu.push_back(1e-3 * (thread_cpu_us() - t0));
+    benchmark::DoNotOptimize(r.trajectory);
+    const understory::PlanTimings& t = r.timings;
+    astar.push_back(t.astar_ms);
+    front.push_back(t.extension_ms + t.fit_ms);
+    half.push_back(t.astar_ms + t.extension_ms + t.fit_ms);
+    optim.push_back(t.optimization_ms);
+  }
+  auto median = [](std::vector<double>& v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? 0.0 : v[v.size() / 2];
+  };
+  state.counters["astar_p50_ms"] = median(astar);
+  state.counters["front_p50_ms"] = median(front);
+  state.counters["half_p50_ms"] = median(half);
+  state.counters["optim_p50_ms"] = median(optim);
+  state.counters["cpu_p50_ms"] = median(cpu);
+  const double n = double(problems.size());
+  state.counters["q_astar"] = q_astar / n;
+  state.counters["q_keys"] = q_keys / n;
+  state.counters["q_ext"] = q_ext / n;
+}
+BENCHMARK(BM_FrontHalfBruteForce)
+    ->Args({600, 1})
+    ->Args({1400, 1})
+    ->Args({600, 0})
+    ->Args({1400, 0})
+    ->Iterations(400)
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -2,6 +2,7 @@
 // less than the plain methods while returning exactly what those return.
 #include <catch2/catch.hpp>
 
+#include <cmath>
 #include <cstddef>
 #include <random>
 #include <vector>
@@ -88,6 +89,56 @@ TEST_CASE(
   }
   CHECK(compared >= 15);
   CHECK(lazy_calls * 2 < eager_calls);
+}
+
+TEST_CASE(
+    "A* goal selection rules out candidates by the Lipschitz bound: the same moved goal, "
+    "fewer queries",
+    "[search][astar]") {
+  // A goal inside a trunk's clearance: the search scans shells around it for the nearest free
+  // node. With lipschitz = 1 a queried distance d < clearance proves every point within
+  // clearance - d of it not free, so those candidates need no query; with lipschitz = 0 each
+  // is queried. max_nodes = 1 stops the search after one expansion, so its queries are the
+  // goal selection's (plus at most two).
+  std::mt19937 rng(1617);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::size_t bounded = 0, plain = 0;
+  int moved = 0;
+  for (int trial = 0; trial < 20; ++trial) {
+    std::size_t calls = 0;
+    CountedTrunks world{{}, &calls};
+    for (int k = 0; k < 6; ++k) world.trunks.emplace_back(2.0 + 4.0 * u(rng), -2 + 4 * u(rng));
+    const double angle = 6.283185307179586 * u(rng), r = 0.2 + 0.25 * u(rng);
+    const Vec goal(world.trunks[0].x() + r * std::cos(angle),
+                   world.trunks[0].y() + r * std::sin(angle), 1.0 + 0.5 * u(rng));
+    const Vec start(0, 0, 1), box_min(-1, -3, 0), box_max(7.5, 3, 2);
+    if (world(start, nullptr) < 0.5) continue;
+    understory::AStarParams<double> stop_early, no_bound;
+    stop_early.max_nodes = 1;
+    no_bound = stop_early;
+    no_bound.lipschitz = 0.0;
+    AStar<double> with_bound(stop_early), without(no_bound);
+    calls = 0;
+    const auto& a = with_bound.search(world, start, goal, box_min, box_max);
+    bounded += calls;
+    calls = 0;
+    const auto& b = without.search(world, start, goal, box_min, box_max);
+    plain += calls;
+    REQUIRE(a.status == b.status);
+    REQUIRE(a.goal_moved == b.goal_moved);
+    REQUIRE(a.reached_goal == b.reached_goal);
+    moved += a.goal_moved ? 1 : 0;
+    // The whole search: the same path with and without the bound.
+    understory::AStarParams<double> full_bound, full_plain;
+    full_plain.lipschitz = 0.0;
+    AStar<double> s1(full_bound), s0(full_plain);
+    const auto& p1 = s1.search(world, start, goal, box_min, box_max);
+    const auto& p0 = s0.search(world, start, goal, box_min, box_max);
+    REQUIRE(p1.status == p0.status);
+    REQUIRE(p1.path == p0.path);
+  }
+  CHECK(moved >= 15);
+  CHECK(bounded * 3 < plain);
 }
 
 TEST_CASE(

@@ -207,8 +207,16 @@ class AStar {
     Status status = Status::success;
     const Vector3<Scalar> goal_point = result_.reached_goal;  // clipped goal
     Index goal_idx = nearest_node(goal_point);
-    const bool goal_free = is_free(field, goal_idx, status) && status == Status::success &&
-                           point_is_free(field, goal_point, status);
+    blocker_count_ = 0;
+    Scalar d_goal_node = Scalar(0), d_goal_point = Scalar(0);
+    bool goal_free = is_free(field, goal_idx, status, -std::numeric_limits<Scalar>::infinity(),
+                             Scalar(-1), &d_goal_node);
+    if (status == Status::success && !goal_free)
+      add_blocker<Field>(position(goal_idx), d_goal_node);
+    if (status == Status::success && goal_free) {
+      goal_free = point_is_free(field, goal_point, status, &d_goal_point);
+      if (status == Status::success && !goal_free) add_blocker<Field>(goal_point, d_goal_point);
+    }
     if (status != Status::success) return fail(status);
     if (!goal_free) {
       goal_idx = nearest_free_node(field, goal_point, status);
@@ -286,6 +294,9 @@ class AStar {
     return f;
   }
 
+  // Index 0, 1, 2 of neighbour k's step length: 1, sqrt2 or sqrt3 cells.
+  static int step_class(const Coords& offset) { return int(offset.cwiseAbs().sum()) - 1; }
+
   void init_neighbours() {
     int n = 0;
     for (int dz = -1; dz <= 1; ++dz)
@@ -294,6 +305,7 @@ class AStar {
           if (dx == 0 && dy == 0 && dz == 0) continue;
           offsets_[n] = Coords(dx, dy, dz);
           step_cells_[n] = std::sqrt(Scalar(dx * dx + dy * dy + dz * dz));
+          step_class_[n] = std::uint8_t(step_class(offsets_[n]));
           ++n;
         }
   }
@@ -365,8 +377,13 @@ class AStar {
     start_ = start;
     start_i_ = -lo_;
     start_idx_ = linear(start_i_);
-    for (int k = 0; k < 26; ++k)
+    for (int k = 0; k < 26; ++k) {
       linear_offsets_[k] = (offsets_[k][2] * size_[1] + offsets_[k][1]) * size_[0] + offsets_[k][0];
+      // The very products run() used to form per neighbour, so g and the bounds are unchanged.
+      step_length_[k] = res * step_cells_[k];
+      bound_drop_[k] = params_.lipschitz * res * step_cells_[k];
+      class_drop_[step_class(offsets_[k])] = bound_drop_[k];
+    }
     const std::size_t total = std::size_t(size_.prod());
     if (nodes_.size() < total) nodes_.resize(total);
     next_stamp();
@@ -468,10 +485,12 @@ class AStar {
   // Freeness of node idx, cached. `bound` is a lower bound of d at the node inferred from a
   // neighbour (or -inf): when it already clears the clearance the field is not queried.
   // path_length: g of the path reaching the node (time-aware fields; < 0 unknown).
+  // queried: set to d (or the time-aware lower bound) when this call queried the field, else
+  // left alone.
   template <typename Field>
   bool is_free(const Field& field, Index idx, Status& status,
                Scalar bound = -std::numeric_limits<Scalar>::infinity(),
-               Scalar path_length = Scalar(-1)) {
+               Scalar path_length = Scalar(-1), Scalar* queried = nullptr) {
     Node& n = touch(idx);
     if (!(n.flags & kKnown)) {
       n.flags |= kKnown;
@@ -479,17 +498,71 @@ class AStar {
       if (bound >= params_.clearance) {
         n.flags |= kFree;
         if constexpr (is_time_aware_field_v<Field, Scalar>) n.flags |= kInferred;
-      } else if (point_is_free(field, position(idx), status, &d, path_length)) {
-        n.flags |= kFree;
+      } else {
+        if (point_is_free(field, position(idx), status, &d, path_length)) n.flags |= kFree;
+        if (queried) *queried = d;
       }
       n.d_lower = lower_float(d);
     }
     return (n.flags & kFree) != 0;
   }
 
+  // A point q whose distance d_q is below the clearance proves, by the Lipschitz bound
+  // d(c) <= d_q + L |c - q|, that no point within (clearance - d_q) / L of it is free (the
+  // mirror of the lower-bound inference): nearest_free_node skips such candidates without a
+  // query. radius2[0] applies outside the escape ball (clearance), radius2[1] inside it
+  // (escape_clearance_). kBlockerMargin (m) keeps the exclusion strict under rounding.
+  struct Blocker {
+    Vector3<Scalar> p;
+    Scalar radius2[2];
+  };
+  static constexpr int kMaxBlockers = 32;
+  static constexpr Scalar kBlockerMargin = Scalar(1e-9);
+
+  // Static fields with lipschitz > 0 only: a time-aware field's lower bounds are over windows
+  // that differ from point to point, so one point's value does not bound another's.
+  template <typename Field>
+  void add_blocker(const Vector3<Scalar>& q, Scalar d_q) {
+    if constexpr (is_time_aware_field_v<Field, Scalar>) {
+      (void)q;
+      (void)d_q;
+    } else {
+      const Scalar L = params_.lipschitz;
+      if (!(L > Scalar(0)) || !std::isfinite(d_q)) return;
+      const Scalar thresholds[2] = {params_.clearance, escape_clearance_};
+      Blocker b{q, {Scalar(0), Scalar(0)}};
+      for (int t = 0; t < 2; ++t) {
+        const Scalar r = (thresholds[t] - kBlockerMargin - d_q) / L;
+        b.radius2[t] = r > Scalar(0) ? r * r : Scalar(-1);
+      }
+      if (!(b.radius2[0] > Scalar(0))) return;  // excludes nothing (radius2[1] <= radius2[0])
+      if (blocker_count_ < kMaxBlockers) {
+        blockers_[blocker_count_++] = b;
+        return;
+      }
+      int weakest = 0;  // full: replace the one that excludes the smallest ball
+      for (int k = 1; k < kMaxBlockers; ++k)
+        if (blockers_[k].radius2[0] < blockers_[weakest].radius2[0]) weakest = k;
+      if (blockers_[weakest].radius2[0] < b.radius2[0]) blockers_[weakest] = b;
+    }
+  }
+
+  // True when a blocker proves the point at pc not free (point_is_free's rule: d >= clearance,
+  // or d >= escape_clearance_ inside the escape ball).
+  bool blocked(const Vector3<Scalar>& pc) const {
+    const int t =
+        (pc - start_).squaredNorm() <= params_.escape_radius * params_.escape_radius ? 1 : 0;
+    for (int k = 0; k < blocker_count_; ++k)
+      if ((pc - blockers_[k].p).squaredNorm() < blockers_[k].radius2[t]) return true;
+    return false;
+  }
+
   // Nearest free node to p within goal_search_radius, by Chebyshev shells around p's node; -1
   // if none. p may sit up to one cell from its (clamped) node, so every node of shell k + 1 is
   // farther than k * res from p, and the scan stops once the best distance is <= k * res.
+  // Only the shell's surface is visited (in the order of the full cube scan, so ties resolve
+  // as before), and a candidate a blocker proves not free is skipped without a query: the
+  // result is that of querying every candidate, for any field within the Lipschitz bound.
   template <typename Field>
   Index nearest_free_node(const Field& field, const Vector3<Scalar>& p, Status& status) {
     const Coords center = coords(nearest_node(p));
@@ -500,25 +573,34 @@ class AStar {
     Scalar best_d2 = std::numeric_limits<Scalar>::infinity();
     for (Index k = 0; k <= shells; ++k) {
       for (Index dz = -k; dz <= k; ++dz)
-        for (Index dy = -k; dy <= k; ++dy)
-          for (Index dx = -k; dx <= k; ++dx) {
-            if (std::max({std::abs(dx), std::abs(dy), std::abs(dz)}) != k) continue;
+        for (Index dy = -k; dy <= k; ++dy) {
+          // Inside the cube's faces in z and y only dx = -k and dx = k are on the shell.
+          const Index step = (k == 0 || std::abs(dz) == k || std::abs(dy) == k) ? 1 : 2 * k;
+          for (Index dx = -k; dx <= k; dx += step) {
             const Coords c = center + Coords(dx, dy, dz);
             if (deadline_->poll()) {
               status = deadline_status(*deadline_);
               return -1;
             }
             if (!in_box(c)) continue;
-            const Scalar d2 = (position(c) - p).squaredNorm();
+            const Vector3<Scalar> pc = position(c);
+            const Scalar d2 = (pc - p).squaredNorm();
             if (d2 > r2 || d2 >= best_d2) continue;
             const Index idx = linear(c);
-            const bool free = is_free(field, idx, status);
+            const Node& n = nodes_[std::size_t(idx)];
+            if (!(n.stamp == stamp_ && (n.flags & kKnown)) && blocked(pc)) continue;
+            Scalar d = std::numeric_limits<Scalar>::quiet_NaN();
+            const bool free = is_free(field, idx, status, -std::numeric_limits<Scalar>::infinity(),
+                                      Scalar(-1), &d);
             if (status != Status::success) return -1;
             if (free) {
               best = idx;
               best_d2 = d2;
+            } else {
+              add_blocker<Field>(pc, d);
             }
           }
+        }
       if (best >= 0 && best_d2 <= Scalar(k * k) * res * res) break;
     }
     return best;
@@ -540,11 +622,36 @@ class AStar {
            (Scalar(a) + (sqrt2 - Scalar(1)) * Scalar(b) + (sqrt3 - sqrt2) * Scalar(e));
   }
 
+  // The open list is the heap plus one held entry, the first in Later's order of the
+  // entries pushed since the last pop: in the open the next node expanded is nearly always a
+  // child of the last one, and that child then neither climbs the heap nor is sifted out of
+  // it. pop() takes the first of the held entry and the heap's top, so the pop sequence (a
+  // strict total order) is exactly that of one heap holding every entry.
   void push(Index idx, Scalar g, const Coords& c) {
     const Scalar h = heuristic(c);
+    HeapEntry e{g + params_.tie_breaker * h, g, std::int32_t(idx)};
+    if (!has_held_) {
+      held_ = e;
+      has_held_ = true;
+      return;
+    }
+    if (Later{}(held_, e)) std::swap(held_, e);  // e is popped first: hold it
     if (heap_.size() == heap_.capacity()) compact_heap();
-    heap_.push_back(HeapEntry{g + params_.tie_breaker * h, g, std::int32_t(idx)});
+    heap_.push_back(e);
     std::push_heap(heap_.begin(), heap_.end(), Later{});
+  }
+
+  bool pop(HeapEntry& out) {
+    if (has_held_ && (heap_.empty() || Later{}(heap_.front(), held_))) {
+      out = held_;
+      has_held_ = false;
+      return true;
+    }
+    if (heap_.empty()) return false;
+    std::pop_heap(heap_.begin(), heap_.end(), Later{});
+    out = heap_.back();
+    heap_.pop_back();
+    return true;
   }
 
   // Drops the stale duplicates of lazy deletion (entries of closed nodes, or superseded by a
@@ -566,13 +673,11 @@ class AStar {
     s.flags |= kOpen;
     s.g = Scalar(0);
     s.parent = -1;
+    has_held_ = false;
     push(start_idx_, Scalar(0), start_i_);
-    const Scalar res = params_.resolution;
     Status status = Status::success;
-    while (!heap_.empty()) {
-      std::pop_heap(heap_.begin(), heap_.end(), Later{});
-      const HeapEntry top = heap_.back();
-      heap_.pop_back();
+    HeapEntry top;
+    while (pop(top)) {
       Node& n = nodes_[std::size_t(top.idx)];
       if ((n.flags & kClosed) || top.g > n.g) continue;  // stale duplicate (lazy deletion)
       if constexpr (!is_time_aware_field_v<Field, Scalar>) {
@@ -600,6 +705,15 @@ class AStar {
       const Coords c = coords(top.idx);
       const Scalar g = n.g;
       const Scalar d_lower = Scalar(n.d_lower);
+      // Static fields: the bound d_lower - L * step passed to a neighbour takes three values
+      // (step 1, sqrt2, sqrt3 cells); round each to float once, not once per neighbour.
+      float passed[3] = {-std::numeric_limits<float>::infinity(),
+                         -std::numeric_limits<float>::infinity(),
+                         -std::numeric_limits<float>::infinity()};
+      if constexpr (!is_time_aware_field_v<Field, Scalar>) {
+        if (params_.lipschitz > Scalar(0))
+          for (int k = 0; k < 3; ++k) passed[k] = lower_float(d_lower - class_drop_[k]);
+      }
       // Away from the box faces every neighbour exists: skip the per-neighbour bound test.
       const bool interior = (c.array() > 0).all() && (c.array() < size_.array() - 1).all();
       for (int k = 0; k < 26; ++k) {
@@ -608,14 +722,11 @@ class AStar {
         const Index nidx = top.idx + linear_offsets_[k];
         Node& m = touch(nidx);
         if (m.flags & kClosed) continue;
-        Scalar bound = params_.lipschitz > Scalar(0)
-                           ? d_lower - params_.lipschitz * res * step_cells_[k]
-                           : -std::numeric_limits<Scalar>::infinity();
+        const Scalar ng = g + step_length_[k];
         if constexpr (is_time_aware_field_v<Field, Scalar>) {
+          Scalar bound = params_.lipschitz > Scalar(0) ? d_lower - bound_drop_[k]
+                                                       : -std::numeric_limits<Scalar>::infinity();
           if (n.flags & kInferred) bound = -std::numeric_limits<Scalar>::infinity();
-        }
-        const Scalar ng = g + res * step_cells_[k];
-        if constexpr (is_time_aware_field_v<Field, Scalar>) {
           if (!is_free(field, nidx, status, bound, ng)) {
             if (status != Status::success) return status;
             continue;
@@ -624,7 +735,7 @@ class AStar {
           if (m.flags & kKnown) {
             if (!(m.flags & kFree)) continue;
           } else {
-            m.d_lower = std::max(m.d_lower, lower_float(bound));
+            m.d_lower = std::max(m.d_lower, passed[step_class_[k]]);
           }
         }
         if (!(m.flags & kOpen) || ng < m.g) {
@@ -657,10 +768,16 @@ class AStar {
   AStarResult<Scalar> result_;
   std::vector<Node> nodes_;
   std::vector<HeapEntry> heap_;
+  HeapEntry held_{Scalar(0), Scalar(0), 0};  // see push(): valid when has_held_
+  bool has_held_ = false;
   std::uint32_t stamp_ = 0;
   Coords offsets_[26];
   Index linear_offsets_[26];
   Scalar step_cells_[26];
+  Scalar step_length_[26];       // m, res * step_cells_
+  Scalar bound_drop_[26];        // m, lipschitz * res * step_cells_
+  std::uint8_t step_class_[26];  // step_class(offsets_[k])
+  Scalar class_drop_[3];         // bound_drop_ of step class 0, 1, 2
   Coords lo_ = Coords::Zero();
   Coords size_ = Coords::Ones();
   Coords start_i_ = Coords::Zero();
@@ -668,6 +785,8 @@ class AStar {
   Index start_idx_ = 0;
   Vector3<Scalar> start_ = Vector3<Scalar>::Zero();
   Scalar escape_clearance_ = Scalar(0);
+  Blocker blockers_[kMaxBlockers];  // of the running goal selection (nearest_free_node)
+  int blocker_count_ = 0;
   Scalar start_time_ = Scalar(0);              // s, time-aware fields only
   const Deadline* deadline_ = &no_deadline();  // of the running search
 };
