@@ -103,3 +103,35 @@ TEST_CASE("precondition_back_end plans the row of trunks in few evaluations", "[
   REQUIRE(far);
   CHECK(far.solver_evaluations < 250);
 }
+
+TEST_CASE("astar_line_of_sight: a straight clear local problem needs no A* search and no pruning",
+          "[planner]") {
+  // Issue 16: with PlannerParams::astar_line_of_sight the A* first tests the segment
+  // start -> local goal (AStarParams::line_of_sight_step = resolution / 2, the key waypoints'
+  // sample step); when it is free the front end flies it as is. Without it the lattice path
+  // wanders off the line and its pruning reads the field again.
+  std::vector<Trunk<double>> trunks = row_of_trunks();
+  for (Trunk<double>& t : trunks) t.center.y() += 3.0;  // beside the line, 2.5 m away
+  const understory::CylinderForest<double> forest(trunks);
+  std::size_t calls = 0;
+  State<double> start;
+  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
+  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  understory::PlannerParams params;
+  params.astar_line_of_sight = true;
+  Planner planner(params);
+  const Eigen::Vector3d goal(6.5, 0.4, 1.3);
+  const PlanResult r = planner.plan(CountedForest{forest, &calls}, start, goal);
+  INFO(r.message);
+  REQUIRE(r);
+  CHECK(r.astar_path == std::vector<Eigen::Vector3d>{start.position, goal});
+  CHECK(r.key_waypoints == r.astar_path);
+  CHECK(r.field_queries.key_waypoints == 0);
+  CHECK(r.field_queries.total() == calls);
+  // The default searches the lattice and prunes its path.
+  Planner lattice;
+  const PlanResult d = lattice.plan(forest, start, goal);
+  REQUIRE(d);
+  CHECK(d.astar_path.size() > 2);
+  CHECK(d.field_queries.key_waypoints > 0);
+}

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstddef>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -139,6 +140,63 @@ TEST_CASE(
   }
   CHECK(moved >= 15);
   CHECK(bounded * 3 < plain);
+}
+
+TEST_CASE(
+    "A* line of sight: a clear straight segment is the path without a search, else the "
+    "search's own path",
+    "[search][astar]") {
+  std::size_t calls = 0;
+  CountedTrunks world{{Eigen::Vector2d(2.0, 1.5), Eigen::Vector2d(4.0, -1.2)}, &calls};
+  const Vec start(0, 0, 1), goal(6.0, 0.3, 1.2), box_min(-1, -3, 0), box_max(7, 3, 2);
+  understory::AStarParams<double> lattice_only, with_line;
+  with_line.line_of_sight_step = 0.05;
+  AStar<double> plain(lattice_only), sight(with_line);
+  calls = 0;
+  const auto& searched = plain.search(world, start, goal, box_min, box_max);
+  const std::size_t search_calls = calls;
+  REQUIRE(searched.status == Status::success);
+  CHECK_FALSE(searched.line_of_sight);
+  CHECK(searched.path.size() > 2);
+  calls = 0;
+  const auto& r = sight.search(world, start, goal, box_min, box_max);
+  REQUIRE(r.status == Status::success);
+  CHECK(r.line_of_sight);
+  CHECK(r.path == std::vector<Vec>{start, goal});
+  CHECK(r.expanded_nodes == 0);
+  CHECK(r.cost == (goal - start).norm());
+  // The work saved is the search's (its expansions; the inference already spares most of its
+  // queries in the open) and the pruning of its path, which reads the field again.
+  CHECK(calls <= search_calls);
+  CHECK(searched.expanded_nodes > 50);
+  Status status = Status::success;
+  CHECK(understory::segment_is_free(world, start, goal, 0.5, 0.05, status));
+
+  SECTION("a trunk on the line: the lattice search, its path unchanged") {
+    world.trunks.emplace_back(3.0, 0.15);
+    const auto& expected = plain.search(world, start, goal, box_min, box_max);
+    const std::vector<Vec> path = expected.path;
+    const std::size_t expanded = expected.expanded_nodes;
+    const auto& blocked = sight.search(world, start, goal, box_min, box_max);
+    REQUIRE(blocked.status == Status::success);
+    CHECK_FALSE(blocked.line_of_sight);
+    CHECK(blocked.path == path);
+    CHECK(blocked.expanded_nodes == expanded);
+  }
+  SECTION("a start inside the clearance escapes by the lattice") {
+    world.trunks.emplace_back(0.0, 0.55);  // d(start) = 0.35
+    const auto& escape = sight.search(world, start, goal, box_min, box_max);
+    REQUIRE(escape.status == Status::success);
+    CHECK_FALSE(escape.line_of_sight);
+  }
+  SECTION("a bad step is refused") {
+    with_line.line_of_sight_step = -0.05;
+    sight.set_params(with_line);
+    CHECK(sight.search(world, start, goal, box_min, box_max).status == Status::invalid_parameters);
+    with_line.line_of_sight_step = std::numeric_limits<double>::quiet_NaN();
+    sight.set_params(with_line);
+    CHECK(sight.search(world, start, goal, box_min, box_max).status == Status::non_finite_input);
+  }
 }
 
 TEST_CASE(

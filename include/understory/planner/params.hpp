@@ -87,6 +87,15 @@ struct PlannerParams {
   /// every node, knot and sample. A field that breaks the bound (NaN or a jump in a patch) is
   /// not asked where the bound certifies clearance: use 0 for a field you cannot vouch for.
   double field_lipschitz = 1.0;
+  /// A* line of sight (static fields): when the straight segment start -> local goal passes
+  /// the key waypoints' sampled test (AStarParams::line_of_sight_step = resolution / 2), it is
+  /// the front end's path, without a lattice search or pruning (docs/frontend.md, "Line of
+  /// sight"). CPU per plan 0.80x at 600 trees/ha, 0.90x at 1000, 0.98x at 1400 on
+  /// BM_PlanBruteForce (the clear share of the problems falls with density), same exact
+  /// successes; plans change where the pruned lattice path kept a bend. Off by default: the
+  /// paper cells fly 300/300 with it, lengths as short or shorter, but smoothness medians
+  /// 0.5% higher in two of six cells (docs/performance.md, "The front half").
+  bool astar_line_of_sight = false;
   /// Back end on y = L^T x, L L^T = J_s's Hessian + Planner::kPreconditionerShift I
   /// (cost/jerk_preconditioner.hpp): about 5x fewer cost evaluations and field queries per
   /// plan (docs/performance.md, "Query economy"), with different plans (it stops later,

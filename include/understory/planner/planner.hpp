@@ -765,6 +765,8 @@ class Planner {
     a.min_clearance = p.drone_radius;
     a.max_nodes = p.astar_max_nodes;
     a.lipschitz = p.field_lipschitz;
+    // The key waypoints' sample step: the segment passes the test they would apply to it.
+    a.line_of_sight_step = p.astar_line_of_sight ? 0.5 * p.resolution : 0.0;
     a.window.v_fast = p.v_max;
     a.window.v_slow = std::min(0.5 * (p.s_min + p.s_max), p.v_max);
     a.window.slack = p.arrival_slack;

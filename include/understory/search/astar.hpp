@@ -29,6 +29,7 @@
 #include "understory/core/types.hpp"
 #include "understory/field/distance_field.hpp"
 #include "understory/search/arrival_window.hpp"
+#include "understory/search/key_waypoints.hpp"
 
 namespace understory {
 
@@ -74,6 +75,16 @@ struct AStarParams {
   /// lattice node of the box), 1 GiB: a larger box is invalid_parameters with
   /// AStarResult::message, as is a failed allocation below it (never std::bad_alloc).
   double max_bytes = 1073741824.0;
+  /// m, > 0: before searching, test the straight segment start -> goal (the clipped goal)
+  /// with segment_is_free (search/key_waypoints.hpp: d >= clearance at samples at most this
+  /// far apart, or certified by the Lipschitz bound between them); when it passes, the result
+  /// is the two-point path {start, goal} without a lattice search
+  /// (AStarResult::line_of_sight). That is the polyline line-of-sight pruning would keep if it
+  /// tested the whole segment; pruning a lattice path often keeps more (the path leaves the
+  /// line, and the greedy pruning keeps one of its bends). Static fields only (a time-aware
+  /// field always searches). 0 (the default): always search the lattice. The planner sets
+  /// resolution / 2, its key waypoints' sample step (docs/frontend.md, "line of sight").
+  Scalar line_of_sight_step = Scalar(0);
   /// Time-aware fields only: the speeds and slack of the arrival windows (the planner sets
   /// v_fast = v_max, v_slow = S_min).
   ArrivalWindowParams<Scalar> window;
@@ -95,6 +106,9 @@ struct AStarResult {
   bool goal_clipped = false;
   /// no_path because max_nodes expansions were spent (rather than the free set being exhausted).
   bool budget_exhausted = false;
+  /// The straight segment start -> goal passed the line-of-sight test
+  /// (AStarParams::line_of_sight_step): path is {start, goal}, no node was expanded.
+  bool line_of_sight = false;
   /// m, lattice length of the path from the start node to the goal node (sum of 0.1, 0.1 sqrt2,
   /// 0.1 sqrt3 steps at 0.1 m); the exact goal endpoint does not enter it.
   Scalar cost = Scalar(0);
@@ -197,6 +211,25 @@ class AStar {
     if (d_start < params_.min_clearance) return fail(Status::start_in_collision);
     escape_clearance_ = std::min(d_start, params_.clearance);
     result_.escape_clearance = escape_clearance_;
+    if constexpr (!is_time_aware_field_v<Field, Scalar>) {
+      // A start inside the clearance fails the test at its first sample: search at once.
+      if (params_.line_of_sight_step > Scalar(0) && d_start >= params_.clearance) {
+        Status status = Status::success;
+        const Vector3<Scalar> goal_point = result_.reached_goal;  // clipped goal
+        const bool clear =
+            segment_is_free(field, start, goal_point, params_.clearance, params_.line_of_sight_step,
+                            status, params_.lipschitz, deadline);
+        if (status != Status::success) return fail(status);
+        if (clear) {
+          result_.path.push_back(start);
+          result_.path.push_back(goal_point);
+          result_.cost = (goal_point - start).norm();
+          result_.line_of_sight = true;
+          result_.status = Status::success;
+          return result_;
+        }
+      }
+    }
     {
       Node& s = touch(start_idx_);
       s.flags = kKnown | kFree;
@@ -317,6 +350,7 @@ class AStar {
     result_.goal_moved = false;
     result_.goal_clipped = false;
     result_.budget_exhausted = false;
+    result_.line_of_sight = false;
     result_.cost = Scalar(0);
     result_.start_distance = Scalar(0);
     result_.escape_clearance = params_.clearance;
@@ -332,13 +366,15 @@ class AStar {
 
   Status check_params() const {
     const AStarParams<Scalar>& p = params_;
-    const Scalar values[] = {p.resolution,  p.clearance, p.min_clearance,     p.escape_radius,
-                             p.tie_breaker, p.lipschitz, p.goal_search_radius};
+    const Scalar values[] = {p.resolution,         p.clearance,         p.min_clearance,
+                             p.escape_radius,      p.tie_breaker,       p.lipschitz,
+                             p.goal_search_radius, p.line_of_sight_step};
     for (Scalar v : values)
       if (!std::isfinite(v)) return Status::non_finite_input;
     if (!(p.resolution > Scalar(0)) || p.min_clearance > p.clearance || p.escape_radius < 0 ||
         p.max_nodes == 0 || p.tie_breaker < Scalar(1) || p.lipschitz < Scalar(0) ||
-        p.goal_search_radius < Scalar(0) || p.max_box_nodes == 0 ||
+        p.goal_search_radius < Scalar(0) || p.line_of_sight_step < Scalar(0) ||
+        p.max_box_nodes == 0 ||
         p.max_box_nodes > std::size_t(std::numeric_limits<std::int32_t>::max()) ||
         !(p.max_bytes > 0.0) || !std::isfinite(p.max_bytes))
       return Status::invalid_parameters;
