@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <limits>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include "understory/field/moving_obstacles.hpp"
@@ -140,6 +141,56 @@ TEST_CASE(
   }
   CHECK(moved >= 15);
   CHECK(bounded * 3 < plain);
+}
+
+TEST_CASE("A* does not query a node that a blocked neighbour's distance already proves blocked",
+          "[search][astar]") {
+  // A node found blocked with d < clearance bounds each neighbour m: d(m) <= d + L |m - q|.
+  // Every query of the search is recorded; none may be of a blocked node that an earlier
+  // blocked lattice neighbour's bound had already decided. The path is that of lipschitz = 0.
+  struct Recorded {
+    std::vector<Eigen::Vector2d> trunks;
+    std::vector<std::pair<Vec, double>>* log;
+    double operator()(const Vec& p, Vec* g) const {
+      std::size_t unused = 0;
+      const double d = CountedTrunks{trunks, &unused}(p, g);
+      log->emplace_back(p, d);
+      return d;
+    }
+  };
+  std::mt19937 rng(1618);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<std::pair<Vec, double>> log;
+  int searched = 0, blocked_queries = 0, ruled_out = 0;
+  for (int trial = 0; trial < 6; ++trial) {
+    Recorded world{{}, &log};
+    for (int k = 0; k < 10; ++k) world.trunks.emplace_back(0.8 + 5.0 * u(rng), -2 + 4 * u(rng));
+    const Vec start(0, 0, 1), goal(6.5, 0.3, 1.2), box_min(-1, -3, 0), box_max(7.5, 3, 2);
+    std::size_t unused = 0;
+    const CountedTrunks plain_world{world.trunks, &unused};
+    if (plain_world(start, nullptr) < 0.5 || plain_world(goal, nullptr) < 0.5) continue;
+    AStar<double> bounded;
+    log.clear();
+    const auto& r = bounded.search(world, start, goal, box_min, box_max);
+    REQUIRE(r.status == Status::success);
+    for (std::size_t i = 0; i < log.size(); ++i) {
+      if (log[i].second >= 0.5) continue;
+      ++blocked_queries;
+      for (std::size_t j = 0; j < i; ++j) {
+        const double gap = (log[i].first - log[j].first).norm();
+        if (log[j].second < 0.5 && gap < 0.18 && log[j].second + gap < 0.5 - 1e-6) ++ruled_out;
+      }
+    }
+    understory::AStarParams<double> no_bound;
+    no_bound.lipschitz = 0.0;
+    AStar<double> plain(no_bound);
+    const std::vector<Vec> path = r.path;
+    REQUIRE(plain.search(plain_world, start, goal, box_min, box_max).path == path);
+    ++searched;
+  }
+  CHECK(searched >= 4);
+  CHECK(blocked_queries > 0);
+  CHECK(ruled_out == 0);
 }
 
 TEST_CASE(

@@ -593,6 +593,33 @@ class AStar {
     return false;
   }
 
+  // Static fields: a node found blocked with distance d bounds its neighbours from above,
+  // d(m) <= d + L * step. The neighbours this proves blocked (below the clearance, or below
+  // escape_clearance_ inside the escape ball) are decided now and never queried (is_free keeps
+  // the decision): the query would give the same for any field within the bound, so the
+  // expansions and the path are unchanged. d is NaN when the node was not queried here.
+  void rule_out_neighbours(Index idx, Scalar d) {
+    if (!(params_.lipschitz > Scalar(0)) || !std::isfinite(d)) return;
+    const Scalar below = params_.clearance - kBlockerMargin;
+    if (!(d + class_drop_[0] < below)) return;  // not even the nearest neighbours
+    const Coords c = coords(idx);
+    const bool interior = (c.array() > 0).all() && (c.array() < size_.array() - 1).all();
+    const Scalar r2 = params_.escape_radius * params_.escape_radius;
+    for (int k = 0; k < 26; ++k) {
+      const Scalar up = d + bound_drop_[k];
+      if (!(up < below)) continue;
+      if (!interior && !in_box(c + offsets_[k])) continue;
+      const Index nidx = idx + linear_offsets_[k];
+      Node& m = touch(nidx);
+      if (m.flags & kKnown) continue;
+      // Inside the escape ball a node is free down to escape_clearance_ (<= clearance).
+      if (!(up < escape_clearance_ - kBlockerMargin) &&
+          (position(c + offsets_[k]) - start_).squaredNorm() <= r2)
+        continue;
+      m.flags |= kKnown;  // blocked: kFree stays clear
+    }
+  }
+
   // Nearest free node to p within goal_search_radius, by Chebyshev shells around p's node; -1
   // if none. p may sit up to one cell from its (clamped) node, so every node of shell k + 1 is
   // farther than k * res from p, and the scan stops once the best distance is <= k * res.
@@ -721,9 +748,11 @@ class AStar {
         // (is_free's decision is a function of the node alone, so the expanded nodes, their
         // order and the path are those of testing at touch): the many touched nodes the
         // search never pops are never queried. d_lower holds the best neighbour bound.
-        if (!is_free(field, top.idx, status, Scalar(n.d_lower))) {
+        Scalar queried = std::numeric_limits<Scalar>::quiet_NaN();
+        if (!is_free(field, top.idx, status, Scalar(n.d_lower), Scalar(-1), &queried)) {
           if (status != Status::success) return status;
           n.flags |= kClosed;
+          rule_out_neighbours(top.idx, queried);
           continue;
         }
       }
