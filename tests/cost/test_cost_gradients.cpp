@@ -12,8 +12,10 @@
 #include <functional>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "sphere_field.hpp"
+#include "understory/cost/curve_collision_cost.hpp"
 #include "understory/cost/total_cost.hpp"
 
 using understory::ControlPoints;
@@ -29,6 +31,8 @@ struct Config {
   double dt = 0.3;
   CostParams<double> params;
   Field field;
+  // J_c's curve samples (issue 16), drawn only for the terms that read them (add_curve_samples).
+  mutable understory::CurveCollisionCost<double> curve;
 };
 
 Eigen::Vector3d random_unit(std::mt19937_64& rng) {
@@ -117,6 +121,54 @@ Config random_config(std::mt19937_64& rng) {
   return c;
 }
 
+// Points of the curve for J_c's curve samples: 1-4 at random times, each with an obstacle
+// placed at a chosen signed distance from it as random_config does for control points (inside,
+// at d_thr1, or beyond), so that the term is active, inactive and crossing its threshold.
+void add_curve_samples(Config& c, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  auto uniform = [&](double lo, double hi) { return lo + (hi - lo) * unit(rng); };
+  const Eigen::Index n = c.q.cols();
+  const double duration = double(n - 3) * c.dt;
+  const int count = 1 + static_cast<int>(unit(rng) * 4);
+  c.curve.clear();
+  for (int s = 0; s < count; ++s) {
+    REQUIRE(c.curve.add(uniform(0.0, duration), c.dt, n));
+    const auto& sample = c.curve.sample(c.curve.size() - 1);
+    double b[4];
+    understory::CurveCollisionCost<double>::basis(sample.u, b);
+    Eigen::Vector3d p = Eigen::Vector3d::Zero();
+    for (int j = 0; j < 4; ++j) p += b[j] * c.q.col(sample.segment + j);
+    if (unit(rng) < 0.25) continue;  // no obstacle of its own
+    const double radius = uniform(0.1, 0.8);
+    const double pick = unit(rng);
+    const double delta = pick < 0.4   ? uniform(-0.3, 1.0)
+                         : pick < 0.7 ? c.params.collision_distance + uniform(-0.03, 0.03)
+                                      : uniform(-radius * 0.9, 0.0);
+    Eigen::Vector3d away = random_unit(rng);
+    const bool cylinder = unit(rng) < 0.5;
+    if (cylinder) {
+      away.z() = 0.0;
+      if (away.norm() < 1e-3) away = Eigen::Vector3d::UnitX();
+      away.normalize();
+    }
+    c.field.primitives.push_back({p - away * (radius + delta), radius, cylinder});
+  }
+}
+
+// The points of c's curve samples (m).
+std::vector<Eigen::Vector3d> curve_points(const Config& c) {
+  std::vector<Eigen::Vector3d> points;
+  for (std::size_t s = 0; s < c.curve.size(); ++s) {
+    const auto& sample = c.curve.sample(s);
+    double b[4];
+    understory::CurveCollisionCost<double>::basis(sample.u, b);
+    Eigen::Vector3d p = Eigen::Vector3d::Zero();
+    for (int j = 0; j < 4; ++j) p += b[j] * c.q.col(sample.segment + j);
+    points.push_back(p);
+  }
+  return points;
+}
+
 enum class Term {
   jerk,
   collision,
@@ -126,7 +178,9 @@ enum class Term {
   acceleration,
   speed_limit,
   total,
-  total_fd_hessian
+  total_fd_hessian,
+  curve_collision,  ///< J_c at curve samples alone (CurveCollisionCost)
+  total_curve       ///< TotalCost with curve samples
 };
 
 double evaluate(Term term, const Config& c, const Q& q, Q& gradient) {
@@ -150,6 +204,12 @@ double evaluate(Term term, const Config& c, const Q& q, Q& gradient) {
       return understory::TotalCost<double>(c.params).evaluate(c.field, q, c.dt, gradient);
     case Term::total_fd_hessian:
       return understory::TotalCost<double>(c.params).evaluate(fd_field, q, c.dt, gradient);
+    case Term::curve_collision:
+      return c.curve.evaluate(c.field, q, c.dt, c.params,
+                              understory::detail::free_range(q.cols(), c.params), gradient, 1.0);
+    case Term::total_curve:
+      return understory::TotalCost<double>(c.params).evaluate(c.field, q, c.dt, gradient, nullptr,
+                                                              nullptr, &c.curve);
   }
   return 0.0;
 }
@@ -159,14 +219,19 @@ constexpr double kFieldKink = 1e-3;
 constexpr double kFdHessianRadius = 0.1;
 
 bool uses_field_at_control_points(Term t) {
-  return t == Term::collision || t == Term::total || t == Term::total_fd_hessian;
+  return t == Term::collision || t == Term::total || t == Term::total_fd_hessian ||
+         t == Term::total_curve;
 }
 bool uses_field_at_knots(Term t) {
   return t == Term::speed || t == Term::speed_fd_hessian || t == Term::acceleration ||
-         t == Term::total || t == Term::total_fd_hessian;
+         t == Term::total || t == Term::total_fd_hessian || t == Term::total_curve;
 }
 bool uses_speed_limit(Term t) {
-  return t == Term::speed_limit || t == Term::total || t == Term::total_fd_hessian;
+  return t == Term::speed_limit || t == Term::total || t == Term::total_fd_hessian ||
+         t == Term::total_curve;
+}
+bool uses_curve_samples(Term t) {
+  return t == Term::curve_collision || t == Term::total_curve;
 }
 
 // J_l is C1 where |v_i| = L(d_i) and L is C1 only where the camera form's stopping bound
@@ -198,7 +263,8 @@ bool near_speed_limit_kink(const Config& c) {
   return false;
 }
 bool uses_limits(Term t) {
-  return t == Term::feasibility || t == Term::total || t == Term::total_fd_hessian;
+  return t == Term::feasibility || t == Term::total || t == Term::total_fd_hessian ||
+         t == Term::total_curve;
 }
 bool uses_fd_hessian(Term t) {
   return t == Term::speed_fd_hessian || t == Term::total_fd_hessian;
@@ -227,6 +293,9 @@ bool near_kink(Term term, const Config& c) {
   };
   if (uses_field_at_control_points(term)) {
     for (Eigen::Index i = 3; i + 1 < n; ++i) check_field(q.col(i), p.collision_distance);
+  }
+  if (uses_curve_samples(term)) {
+    for (const Eigen::Vector3d& x : curve_points(c)) check_field(x, p.collision_distance);
   }
   if (uses_field_at_knots(term)) {
     for (Eigen::Index i = 3; i + 1 < n; ++i) {
@@ -261,6 +330,11 @@ struct Coverage {
 void record_coverage(const Config& c, Coverage& cov) {
   const Eigen::Index n = c.q.cols();
   bool inside = false, near = false, above = false, below = false;
+  for (const Eigen::Vector3d& x : curve_points(c)) {
+    const double d = c.field(x, nullptr);
+    inside = inside || d < 0.0;
+    near = near || std::abs(d - c.params.collision_distance) < 0.05;
+  }
   for (Eigen::Index i = 3; i + 1 < n; ++i) {
     const Eigen::Vector3d x = (c.q.col(i - 1) + 4.0 * c.q.col(i) + c.q.col(i + 1)) / 6.0;
     for (const double d : {c.field(c.q.col(i), nullptr), c.field(x, nullptr)}) {
@@ -304,7 +378,8 @@ Coverage check_term(Term term, std::uint64_t seed, int wanted) {
   Coverage cov;
   constexpr double h = 1e-6;
   for (int attempt = 0; attempt < 40 * wanted && cov.checked < wanted; ++attempt) {
-    const Config c = random_config(rng);
+    Config c = random_config(rng);
+    if (uses_curve_samples(term)) add_curve_samples(c, rng);
     if (near_kink(term, c)) {
       ++cov.skipped;
       continue;
@@ -404,6 +479,15 @@ TEST_CASE("J_l gradient matches central differences", "[cost][gradient]") {
 
 TEST_CASE("TotalCost gradient matches central differences", "[cost][gradient]") {
   require_coverage(check_term(Term::total, 17, kWanted), kWanted, true, true);
+}
+
+TEST_CASE("J_c at curve samples: gradient matches central differences", "[cost][gradient]") {
+  require_coverage(check_term(Term::curve_collision, 20, kWanted), kWanted, true, false);
+}
+
+TEST_CASE("TotalCost with curve samples: gradient matches central differences",
+          "[cost][gradient]") {
+  require_coverage(check_term(Term::total_curve, 21, kWanted), kWanted, true, true);
 }
 
 TEST_CASE("TotalCost gradient matches central differences with the finite-difference Hessian",

@@ -13,6 +13,8 @@
 #include <vector>
 
 #include "sphere_field.hpp"
+#include "understory/bspline/uniform_bspline.hpp"
+#include "understory/cost/curve_collision_cost.hpp"
 #include "understory/cost/total_cost.hpp"
 
 namespace {
@@ -129,6 +131,61 @@ TEST_CASE("J_c: known value inside and near a sphere, range 3..n-2", "[cost]") {
   CHECK(understory::CollisionCost<double>().evaluate(at_end, q, params, g) == 0.0);
   const Field at_start = one_sphere(Eigen::Vector3d(2.0, 0.3, 0.0), 0.2);
   CHECK(understory::CollisionCost<double>().evaluate(at_start, q, params, g) == 0.0);
+}
+
+TEST_CASE("J_c at a curve sample sees a trunk the curve crosses between clear control points",
+          "[cost]") {
+  // Issue 16: control points 1.6 m apart (5.3 m/s at dt = 0.3 s) along x, a trunk of radius
+  // 0.15 m midway between q5 and q6, 0.02 m off the line: every control point is 0.65 m from
+  // its surface, so J_c (read at the control points) is 0, while the curve passes 0.13 m
+  // inside it. A sample at the curve's time there reads F_c(d(p(t))) with p(t) the spline's
+  // own position, and pushes the four control points of its segment by their basis weights.
+  CostParams<double> params;  // d_thr1 = 0.5
+  const double dt = 0.3;
+  const Q q = line(12, 1.6);
+  Field field;
+  field.primitives.push_back({Eigen::Vector3d(8.8, 0.02, 0.0), 0.15, true});
+  Q g = Q::Zero(3, 12);
+  CHECK(understory::CollisionCost<double>().evaluate(field, q, dt, params, g) == 0.0);
+  CHECK(g.norm() == 0.0);
+  const understory::UniformBSpline<double, 3> spline(q, dt);
+  // Knot i is q_i on this line, at x = 1.6 i and time (i - 1) dt: x = 8.8 m is at t = 4.5 dt.
+  const double t = 4.5 * dt;
+  const Eigen::Vector3d p = spline.position(t);
+  REQUIRE(p.x() == Approx(8.8));
+  understory::CurveCollisionCost<double> curve;
+  REQUIRE(curve.add(t, dt, 12));
+  REQUIRE(curve.add(t, dt, 12));  // the same point once
+  CHECK(curve.size() == 1);
+  CHECK(curve.sample(0).segment == 4);
+  CHECK(curve.sample(0).u == Approx(0.5));
+  const double d = field(p, nullptr);
+  CHECK(d == Approx(-0.13));
+  const understory::detail::FreeRange free{3, 9};  // q0..q2 and q9..q11 fixed
+  const double cost = curve.evaluate(field, q, dt, params, free, g, 1.0);
+  CHECK(cost == Approx((d - 0.5) * (d - 0.5)));
+  double b[4];
+  understory::CurveCollisionCost<double>::basis(0.5, b);
+  CHECK(b[0] + b[1] + b[2] + b[3] == Approx(1.0));
+  for (int j = 0; j < 4; ++j) {  // grad d = -y at p (the axis is 0.02 m towards +y)
+    CHECK(g(1, 4 + j) == Approx(2.0 * (d - 0.5) * b[j] * -1.0));
+    CHECK(g(0, 4 + j) == Approx(0.0).margin(1e-12));
+  }
+  CHECK(g.leftCols(4).norm() == 0.0);
+  CHECK(g.rightCols(4).norm() == 0.0);
+  // TotalCost adds it to the collision term with the collision weight.
+  understory::CostBreakdown<double> with, without;
+  const understory::TotalCost<double> total(params);
+  total.evaluate(field, q, dt, g, &without);
+  total.evaluate(field, q, dt, g, &with, nullptr, &curve);
+  CHECK(without.collision == 0.0);
+  CHECK(with.collision == Approx(cost));
+  CHECK(with.total - without.total == Approx(params.weights.collision * cost));
+  // Bad input adds nothing.
+  CHECK_FALSE(curve.add(std::nan(""), dt, 12));
+  CHECK_FALSE(curve.add(1.0, 0.0, 12));
+  CHECK_FALSE(curve.add(1.0, dt, 3));
+  CHECK(curve.size() == 1);
 }
 
 TEST_CASE("J_e: head-on approach has eta(-1) and the paper's product", "[cost]") {
@@ -304,6 +361,11 @@ TEST_CASE("TotalCost::evaluate does not allocate once the gradient has its size"
   const understory_test::GradientOnlyField<double> fd{&field};
   Q g = Q::Zero(3, n);
   understory::CostBreakdown<double> b;
+  understory::CurveCollisionCost<double> curve;  // samples added before the guard
+  curve.reserve(4);
+  for (const double t : {1.0, 2.5, 4.0, 7.7}) REQUIRE(curve.add(t, 0.3, n));
+  understory::DistanceMemory<double> memory;
+  memory.reset(n);
   auto& eigen_count = understory_test::eigen_forbidden_allocations();
   const long before = g_allocations.load();
   const long eigen_before = eigen_count.load();
@@ -312,6 +374,7 @@ TEST_CASE("TotalCost::evaluate does not allocate once the gradient has its size"
   for (int r = 0; r < 10; ++r) {
     sum += total.evaluate(field, q, 0.3, g, &b);
     sum += total.evaluate(fd, q, 0.3, g, &b);
+    sum += total.evaluate(field, q, 0.3, g, &b, &memory, &curve);
   }
   Eigen::internal::set_is_malloc_allowed(true);
   const long after = g_allocations.load();

@@ -4,6 +4,7 @@
 #include <random>
 
 #include "sphere_field.hpp"
+#include "understory/cost/curve_collision_cost.hpp"
 #include "understory/cost/jerk_cost.hpp"
 #include "understory/cost/jerk_preconditioner.hpp"
 #include "understory/cost/total_cost.hpp"
@@ -51,7 +52,7 @@ PrimitiveField<double> trunks() {
 // give exactly (bit for bit) the value and gradient of the evaluation without it.
 template <typename Field>
 void walk(const Field& with, const Field& without, const std::size_t& calls_with,
-          const std::size_t& calls_without, double lipschitz) {
+          const std::size_t& calls_without, double lipschitz, bool curve_samples = false) {
   std::mt19937_64 rng(16);
   std::normal_distribution<double> normal(0.0, 1.0);
   const int n = 24;
@@ -64,17 +65,37 @@ void walk(const Field& with, const Field& without, const std::size_t& calls_with
   memory.lipschitz = lipschitz;
   ControlPoints<double, 3> g_with, g_without;
   understory::CostBreakdown<double> b_with, b_without;
+  // J_c at points of the curve (issue 16), one set per evaluation path: the one beside the
+  // memory skips with the same bound, the other queries every sample.
+  understory::CurveCollisionCost<double> curve_with, curve_without;
+  if (curve_samples) {
+    for (const double t : {0.4, 1.3, 2.2, 2.9, 3.7, 4.6, 5.4}) {
+      REQUIRE(curve_with.add(t, 0.3, n));
+      REQUIRE(curve_without.add(t, 0.3, n));
+    }
+  }
+  understory::CurveCollisionCost<double>* with_curve = curve_samples ? &curve_with : nullptr;
+  understory::CurveCollisionCost<double>* without_curve = curve_samples ? &curve_without : nullptr;
+  bool curve_active = false;
   for (int k = 0; k < 60; ++k) {
     const double scale = 0.3 / (1 + k);
     for (int i = 3; i < n - 3; ++i)
       q.col(i) += scale * Eigen::Vector3d(normal(rng), normal(rng), 0.3 * normal(rng));
-    const double f_with = cost.evaluate(with, q, 0.3, g_with, &b_with, &memory);
-    const double f_without = cost.evaluate(without, q, 0.3, g_without, &b_without);
+    const double f_with = cost.evaluate(with, q, 0.3, g_with, &b_with, &memory, with_curve);
+    const double f_without =
+        cost.evaluate(without, q, 0.3, g_without, &b_without, nullptr, without_curve);
     REQUIRE(f_with == f_without);
     REQUIRE(b_with.collision == b_without.collision);
     REQUIRE(b_with.speed == b_without.speed);
     REQUIRE(b_with.acceleration == b_without.acceleration);
     REQUIRE((g_with.array() == g_without.array()).all());
+    for (std::size_t s = 0; s < curve_without.size(); ++s)
+      curve_active = curve_active || curve_without.sample(s).d <= params.collision_distance;
+  }
+  if (curve_samples) {
+    CHECK(curve_active);  // some sample was within d_thr1 of a trunk: its term was active
+    CHECK(curve_without.skipped() == 0);
+    CHECK((curve_with.skipped() > 0) == (lipschitz > 0));
   }
   if (lipschitz > 0) {
     CHECK(memory.skipped_points > 0);
@@ -104,6 +125,14 @@ TEST_CASE("TotalCost with a DistanceMemory: exactly the value and gradient, fewe
   SECTION("lipschitz = 0 queries everything") {
     walk(Counted{&field, &calls_with}, Counted{&field, &calls_without}, calls_with, calls_without,
          0.0);
+  }
+  SECTION("with J_c at curve samples") {
+    walk(Counted{&field, &calls_with}, Counted{&field, &calls_without}, calls_with, calls_without,
+         1.0, true);
+  }
+  SECTION("with J_c at curve samples, lipschitz = 0") {
+    walk(Counted{&field, &calls_with}, Counted{&field, &calls_without}, calls_with, calls_without,
+         0.0, true);
   }
 }
 

@@ -42,6 +42,11 @@ TEST_CASE("check_trajectory passes a clear line and fails one through a trunk") 
   CHECK_FALSE(hit.passed());
   CHECK_FALSE(hit.collision_free);
   CHECK(hit.min_clearance < 0.0);
+  // Where: the sample of least certified clearance, at the trunk's axis x = 3 m (t = 1.5 s),
+  // to within a sample (3 s / 301 samples); the clear line's worst is its nearest approach too.
+  CHECK(hit.worst_time == Approx(1.5).margin(0.011));
+  CHECK(line.position(hit.worst_time).x() == Approx(3.0).margin(0.021));
+  CHECK(clear.worst_time == Approx(1.5).margin(0.011));
   // Limits: a lower v_max fails the limits, not the clearance.
   params.v_max = 1.5;
   const auto fast = check_trajectory(OneTrunk{1.0}, line, params);

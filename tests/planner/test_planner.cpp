@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "understory/field/cylinder_forest.hpp"
+#include "understory/field/voxel_esdf.hpp"
 #include "understory/planner/planner.hpp"
 
 using understory::Planner;
@@ -276,4 +277,69 @@ TEST_CASE("the A* height band follows the start and goal: at z = 10 m it is not 
     CHECK(max_dz > 0.5);         // around the bar (0.3 m radius + 0.2 m drone radius)
     CHECK(max_dz < 1.5 + 1e-9);  // inside the band
   }
+}
+
+namespace {
+// The voxels of the simulated flight's map (bench_reproduction, dense 3 m/s, seed 44, with
+// precondition_back_end, 1b4f12d) at its first plan that failed, t = 9.4 s: runs {x, y, z0, z1}
+// of occupied voxels (z0..z1 inclusive) of the 100 x 100 x 45 window at 0.1 m.
+constexpr int kSeed44Voxels[][4] = {
+    {0, 15, 9, 10},   {0, 15, 12, 14},  {0, 15, 16, 18},  {0, 16, 0, 34},   {0, 56, 8, 25},
+    {1, 16, 0, 35},   {18, 6, 10, 11},  {18, 6, 13, 16},  {18, 6, 18, 21},  {18, 7, 2, 3},
+    {18, 7, 5, 9},    {18, 7, 11, 16},  {18, 7, 18, 22},  {18, 7, 24, 29},  {38, 18, 0, 40},
+    {38, 19, 0, 42},  {38, 20, 0, 42},  {38, 43, 0, 44},  {38, 44, 0, 43},  {39, 20, 0, 37},
+    {39, 21, 0, 42},  {39, 42, 0, 39},  {39, 42, 41, 42}, {39, 42, 44, 44}, {39, 43, 0, 41},
+    {39, 44, 0, 42},  {39, 45, 0, 42},  {39, 45, 44, 44}, {40, 21, 0, 40},  {58, 52, 0, 44},
+    {58, 53, 0, 44},  {58, 54, 0, 44},  {58, 55, 0, 43},  {59, 52, 0, 44},  {59, 55, 0, 44},
+    {60, 35, 0, 4},   {60, 35, 6, 25},  {60, 35, 27, 42}, {60, 35, 44, 44}, {60, 36, 0, 25},
+    {60, 36, 27, 44}, {60, 37, 0, 25},  {60, 37, 27, 44}, {60, 38, 1, 2},   {60, 38, 4, 6},
+    {60, 38, 8, 10},  {60, 38, 12, 14}, {60, 38, 16, 17}, {60, 38, 19, 21}, {60, 38, 23, 25},
+    {60, 38, 27, 29}, {60, 38, 31, 32}, {60, 38, 34, 36}, {60, 38, 38, 40}, {60, 38, 42, 44},
+    {60, 52, 0, 2},   {60, 52, 4, 7},   {60, 52, 9, 11},  {60, 52, 13, 16}, {60, 52, 18, 20},
+    {60, 52, 22, 25}, {60, 52, 27, 29}, {60, 52, 31, 34}, {60, 52, 36, 38}, {60, 52, 40, 43},
+    {61, 35, 0, 3},   {61, 35, 5, 10},  {61, 35, 12, 17}, {61, 35, 19, 25}, {61, 35, 27, 32},
+    {61, 35, 34, 39}, {61, 35, 41, 43}, {61, 38, 0, 28},  {61, 38, 30, 31}, {61, 38, 33, 34},
+    {61, 38, 36, 37}, {61, 38, 39, 40}, {61, 38, 42, 42}, {80, 46, 4, 4},   {80, 46, 6, 7},
+    {80, 46, 9, 15},  {80, 46, 17, 18}, {80, 46, 20, 23}, {80, 46, 25, 26}, {80, 46, 28, 28},
+    {80, 46, 30, 31}, {80, 46, 33, 34}, {80, 46, 36, 36}, {80, 46, 38, 38}, {80, 48, 6, 7},
+    {80, 48, 9, 9},   {80, 48, 11, 15}, {80, 48, 17, 18}, {80, 48, 20, 20}, {80, 48, 22, 23},
+    {80, 48, 25, 26}, {80, 48, 28, 28}, {80, 48, 30, 31}, {80, 48, 33, 34}, {80, 48, 36, 36},
+};
+}  // namespace
+
+TEST_CASE("a preconditioned plan that crossed a trunk between control points now flies around it",
+          "[planner]") {
+  // Issue 16 (session 8): on this map the preconditioned back end's optimum passes through the
+  // front of a trunk (the camera's hits at x = 15.75 m) 0.1 m deep, between control points 0.7
+  // m apart; every retry with the raised collision weight came back through it (-0.096 m after
+  // 4 optimisations) until the retries read J_c at the point of the curve where the post-check
+  // found the collision (cost/curve_collision_cost.hpp).
+  understory::VoxelEsdf<double>::Params map_params;
+  map_params.origin = Eigen::Vector3d(9.8999999999999986, -4.3000000000000025, -1.0);
+  map_params.resolution = 0.1;
+  map_params.size = Eigen::Vector3i(100, 100, 45);
+  understory::VoxelEsdf<double> map(map_params);
+  REQUIRE(map.status() == Status::success);
+  for (const auto& run : kSeed44Voxels)
+    for (int z = run[2]; z <= run[3]; ++z)
+      REQUIRE(map.set_occupied(Eigen::Vector3i(run[0], run[1], z)));
+  map.update();
+  State<double> start;
+  start.position = Eigen::Vector3d(12.285379806267319, 0.60842444313233135, 1.1477413996459489);
+  start.velocity = Eigen::Vector3d(2.1857884421565488, 0.060489160224129847, 0.29698525734132647);
+  start.acceleration =
+      Eigen::Vector3d(-0.41142605146510031, -0.23218352168732562, -0.084448656101821604);
+  PlannerParams params;
+  params.s_max = params.v_max = 3.0;
+  params.precondition_back_end = true;
+  const PlanResult r = Planner(params).plan(map, start, Eigen::Vector3d(36.0, 1.0, 3.0));
+  INFO(r.message << " after " << r.retries << " retries, " << r.solver_evaluations
+                 << " evaluations");
+  REQUIRE(r);
+  CHECK(r.retries >= 1);  // the first candidate crosses the trunk
+  require_continuous_with_start(r, start);
+  double clearance = std::numeric_limits<double>::infinity();
+  for (double t = 0.0; t <= r.trajectory.duration(); t += 0.002)
+    clearance = std::min(clearance, map(r.trajectory.position(t), nullptr));
+  CHECK(clearance >= params.drone_radius);
 }

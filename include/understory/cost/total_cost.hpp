@@ -21,6 +21,10 @@
 // centimetres, so a knot beyond ~0.53 m (queried because J_e's d_thr0 is 1 m) spares J_c's
 // query at q_i (the knot is evaluated first; the sums are the same, each term has its own).
 //
+// Curve samples (issue 16): with a CurveCollisionCost, J_c also reads d at its points of the
+// curve (curve_collision_cost.hpp), added to the collision term with the same weight; with a
+// memory, its Lipschitz bound skips them as it skips control points.
+//
 // Exact reuse: a point or knot at bit for bit the position of its last query (the fixed end
 // points, a retry's first evaluation at the previous optimum) takes the remembered d, grad d
 // and Hessian instead of a new query: the same inputs of the same (pure, const) field, so the
@@ -35,6 +39,7 @@
 #include "understory/cost/acceleration_cost.hpp"
 #include "understory/cost/collision_cost.hpp"
 #include "understory/cost/cost_params.hpp"
+#include "understory/cost/curve_collision_cost.hpp"
 #include "understory/cost/feasibility_cost.hpp"
 #include "understory/cost/jerk_cost.hpp"
 #include "understory/cost/speed_cost.hpp"
@@ -108,10 +113,13 @@ class TotalCost {
   /// spacing (s). breakdown, when given, receives the unweighted terms and the weighted total. A
   /// NaN from the field makes J NaN. memory, when given, skips the queries whose terms it proves
   /// zero (the header comment) and records the others; it is reset when its size is not n.
+  /// curve, when given, adds J_c at its points of the curve to the collision term (the
+  /// breakdown's `collision` then includes it).
   template <typename Field>
   Scalar evaluate(const Field& field, const ControlPoints<Scalar, 3>& q, Scalar dt,
                   ControlPoints<Scalar, 3>& gradient, CostBreakdown<Scalar>* breakdown = nullptr,
-                  DistanceMemory<Scalar>* memory = nullptr) const {
+                  DistanceMemory<Scalar>* memory = nullptr,
+                  CurveCollisionCost<Scalar>* curve = nullptr) const {
     UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, Scalar);
     const Eigen::Index n = q.cols();
     if (memory && memory->point_d.size() != n) memory->reset(n);
@@ -212,6 +220,9 @@ class TotalCost {
       }
       detail::scatter_knot(adj, i, scale, all, gradient);
     }
+    if (curve != nullptr && !curve->empty())
+      terms.collision += curve->evaluate(field, q, dt, params_, all, gradient, w.collision,
+                                         memory != nullptr ? memory->lipschitz : Scalar(0));
     const detail::FreeRange free = detail::free_range(n, params_);
     for (Eigen::Index j = 0; j < n; ++j) {
       if (!free.contains(j)) gradient.col(j).setZero();

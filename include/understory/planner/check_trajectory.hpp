@@ -75,6 +75,10 @@ struct TrajectoryCheck {
   /// smallest d - certification margin over the samples (m): the clearance guaranteed
   /// between samples; compared with drone_radius.
   double certified_clearance = 0.0;
+  /// Trajectory time (s) of the sample with the least certified clearance (the first such
+  /// sample; NaN before any sample): where a failed check found its collision. The planner's
+  /// collision retries add a cost sample there (cost/curve_collision_cost.hpp).
+  double worst_time = std::numeric_limits<double>::quiet_NaN();
   double max_speed = 0.0;         ///< over the samples (m/s)
   double max_acceleration = 0.0;  ///< exact: |a| is largest at a knot (m/s^2)
   /// With params.speed_limit: every sample within (1 + tol) v_limit(d) or the braking
@@ -192,7 +196,10 @@ TrajectoryCheck check_trajectory(const Field& field, const UniformBSpline<double
       return c;
     }
     c.min_clearance = std::min(c.min_clearance, d);
-    c.certified_clearance = std::min(c.certified_clearance, d_bound - margin);
+    if (d_bound - margin < c.certified_clearance) {
+      c.certified_clearance = d_bound - margin;
+      c.worst_time = t;
+    }
     c.max_speed = std::max(c.max_speed, speed);
     if (params.speed_limit) detail::check_speed_limit(*params.speed_limit, params, t, d, speed, c);
   }

@@ -99,10 +99,12 @@ struct PlannerParams {
   /// Back end on y = L^T x, L L^T = J_s's Hessian + Planner::kPreconditionerShift I
   /// (cost/jerk_preconditioner.hpp): about 5x fewer cost evaluations and field queries per
   /// plan (docs/performance.md, "Query economy"), with different plans (it stops later,
-  /// further from the initial fit). Off by default: over the paper cells it flew 299 of 300
-  /// flights; in the other (dense, 3 m/s, seed 44) every plan failed once a collision retry
-  /// had started from a candidate that passes through a trunk between two control points,
-  /// where J_c (read at the control points) is zero and a raised weight cannot pull it out.
+  /// further from the initial fit). Its collision retries also read J_c at the point of the
+  /// curve where the post-check found the curve inside an obstacle (cost/curve_collision_cost.hpp:
+  /// its long steps can cross a trunk between control points). Off by default: over the 300
+  /// paper-cell flights (session 8, 300/300 both ways) its paths are 0.13-0.35% longer in
+  /// every cell and its smoothness worse in two of six (dense 3 m/s: mean 44.8 against 37.7),
+  /// and the issue asks for the same or better (docs/planner.md, "Preconditioned back end").
   bool precondition_back_end = false;
   SpeedPolicy speed_policy = SpeedPolicy::paper;  ///< see SpeedPolicy
   /// v_limit(d) of the clearance_bounded policy (cost/speed_limit.hpp); unused by `paper`.

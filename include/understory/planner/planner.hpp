@@ -28,6 +28,7 @@
 #include "understory/core/deadline.hpp"
 #include "understory/core/status.hpp"
 #include "understory/core/types.hpp"
+#include "understory/cost/curve_collision_cost.hpp"
 #include "understory/cost/jerk_preconditioner.hpp"
 #include "understory/cost/total_cost.hpp"
 #include "understory/field/distance_field.hpp"
@@ -465,6 +466,7 @@ class Planner {
     // Only the thread that owns the buffers may touch them: this comes after the busy check
     // (a refused call writes nothing, tests/tsan).
     memory_valid_ = false;
+    curve_.clear();
     if constexpr (!is_time_aware_field_v<Field, double>) {
       if (!std::isfinite(start_time)) start_time = 0.0;  // ignored by a static field
     }
@@ -683,6 +685,16 @@ class Planner {
                        fmt(params_.drone_radius) + " m), max |v| " + fmt(check.max_speed) +
                        " m/s, max |a| " + fmt(check.max_acceleration) + " m/s^2 after " +
                        std::to_string(attempt + 1) + " optimisation(s)";
+        // Where the check cannot certify the curve outside the obstacle (certified clearance
+        // < 0: it may pass through it), the preconditioned back end's retries also read J_c at
+        // that point of the curve (cost/curve_collision_cost.hpp): its long steps can carry the
+        // spline through a trunk between control points that J_c, read at the control points,
+        // sees as clear or nearly so, and the raised weight below then acts on nothing. A graze
+        // (0 <= clearance < radius) is left to the raised weight, and so is the
+        // unpreconditioned back end, where the samples traded exact successes for limit
+        // failures (docs/performance.md, issue 16, session 8).
+        if (params_.precondition_back_end && check.certified_clearance < 0.0)
+          curve_.add(check.worst_time, candidate.dt(), candidate.num_control_points());
         if (cost_params.weights.collision >= max_collision_weight) {
           last_message += "; the collision weight reached its ceiling (" +
                           fmt_g(kMaxCollisionWeightGrowth) + " x weights.collision)";
@@ -755,6 +767,11 @@ class Planner {
     if (check_params(params_).empty()) {
       box_bound_ = astar_box_bound(params_);
       astar_.reserve(box_bound_);
+      // One curve sample per collision retry (max_retries <= 1000 by check_params).
+      try {
+        curve_.reserve(static_cast<std::size_t>(params_.max_retries) + 1);
+      } catch (const std::bad_alloc&) {  // plan() grows it (or reports the failure)
+      }
     }
   }
 
@@ -822,6 +839,13 @@ class Planner {
     // one plan (moved into this optimisation's frame); a time-aware field's knot times change
     // with dt, so it starts afresh.
     memory_.lipschitz = params_.field_lipschitz;
+    // The curve samples of this plan's failed post-checks (cost/curve_collision_cost.hpp):
+    // their remembered distances follow the frame as the memory's do.
+    if (is_time_aware_field_v<Field, double>) {
+      curve_.forget();
+    } else if (memory_valid_) {
+      curve_.shift_memory(memory_origin_ - origin);
+    }
     if (is_time_aware_field_v<Field, double> || !memory_valid_ || memory_.point_d.size() != n) {
       memory_.reset(n);
     } else {
@@ -848,7 +872,8 @@ class Planner {
       } else {
         free_block() = Eigen::Map<const Eigen::Matrix3Xd>(y.data(), 3, free_count);
       }
-      double f = cost.evaluate(local_field, work_points_, dt, work_gradient_, nullptr, &memory_);
+      double f =
+          cost.evaluate(local_field, work_points_, dt, work_gradient_, nullptr, &memory_, &curve_);
       // Expired during this evaluation: some queries were not made, so f is not the cost
       // (the NaN of a skipped query can vanish in a term's comparisons). Say so with NaN; the
       // solver reads the deadline next and stops (state() is sticky and reads no clock).
@@ -938,7 +963,8 @@ class Planner {
   } busy_;
   ControlPoints<double, 3> work_points_, work_gradient_, offsets_;
   DistanceMemory<double> memory_;
-  bool memory_valid_ = false;  // memory_ holds distances of the current plan() call
+  CurveCollisionCost<double> curve_;  // J_c at the collisions of this plan's failed post-checks
+  bool memory_valid_ = false;         // memory_ holds distances of the current plan() call
   Eigen::Vector3d memory_origin_ = Eigen::Vector3d::Zero();  // m, its frame's origin
   Eigen::VectorXd x_, precond_y_;
   JerkPreconditioner precond_;
