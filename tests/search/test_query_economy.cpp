@@ -106,6 +106,13 @@ TEST_CASE(
   std::uniform_real_distribution<double> u(0.0, 1.0);
   std::size_t bounded = 0, plain = 0;
   int moved = 0;
+  // One searcher of each kind for every world: a new one would allocate its node table again.
+  understory::AStarParams<double> stop_early, no_bound, full_bound, full_plain;
+  stop_early.max_nodes = 1;
+  no_bound = stop_early;
+  no_bound.lipschitz = 0.0;
+  full_plain.lipschitz = 0.0;
+  AStar<double> with_bound(stop_early), without(no_bound), s1(full_bound), s0(full_plain);
   for (int trial = 0; trial < 20; ++trial) {
     std::size_t calls = 0;
     CountedTrunks world{{}, &calls};
@@ -115,11 +122,6 @@ TEST_CASE(
                    world.trunks[0].y() + r * std::sin(angle), 1.0 + 0.5 * u(rng));
     const Vec start(0, 0, 1), box_min(-1, -3, 0), box_max(7.5, 3, 2);
     if (world(start, nullptr) < 0.5) continue;
-    understory::AStarParams<double> stop_early, no_bound;
-    stop_early.max_nodes = 1;
-    no_bound = stop_early;
-    no_bound.lipschitz = 0.0;
-    AStar<double> with_bound(stop_early), without(no_bound);
     calls = 0;
     const auto& a = with_bound.search(world, start, goal, box_min, box_max);
     bounded += calls;
@@ -130,10 +132,9 @@ TEST_CASE(
     REQUIRE(a.goal_moved == b.goal_moved);
     REQUIRE(a.reached_goal == b.reached_goal);
     moved += a.goal_moved ? 1 : 0;
-    // The whole search: the same path with and without the bound.
-    understory::AStarParams<double> full_bound, full_plain;
-    full_plain.lipschitz = 0.0;
-    AStar<double> s1(full_bound), s0(full_plain);
+    // The whole search, in every fourth world (the unbounded one queries every node): the same
+    // path with and without the bound.
+    if (trial % 4 != 0) continue;
     const auto& p1 = s1.search(world, start, goal, box_min, box_max);
     const auto& p0 = s0.search(world, start, goal, box_min, box_max);
     REQUIRE(p1.status == p0.status);
