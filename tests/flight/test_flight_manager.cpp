@@ -224,6 +224,56 @@ TEST_CASE("a trunk that appears ahead: swerve, or stop on the trajectory, never 
 }
 
 TEST_CASE(
+    "checks that skip the samples a speed bound certifies: every report and setpoint the same",
+    "[flight][manager]") {
+  // FlightManagerParams::evaluate_all_samples false (the default) and true through the same
+  // flight, in which a trunk appears on the held stop (re-checks that fail, a fresh stop,
+  // plans round it): the same cycles, and the same setpoints bit for bit.
+  Trunk<double> appears = trunk(50.0, 50.0);
+  const CylinderForest<double> before({trunk(50.0, 50.0)});
+  std::vector<std::vector<CycleReport>> reports;
+  std::vector<std::vector<Setpoint>> setpoints;
+  for (const bool all : {false, true}) {
+    FlightManagerParams p = manager_params();
+    p.evaluate_all_samples = all;
+    Loop loop(p);
+    loop.manager.set_goal(Eigen::Vector3d(20.0, 0.0, 1.0));
+    CylinderForest<double> after({trunk(50.0, 50.0)});
+    loop.run(16.0, [&](double now) -> const CylinderForest<double>& {
+      if (now < 3.0) return before;
+      if (!all && appears.center.x() == 50.0) {
+        const Eigen::Vector3d o = loop.odometry.position;
+        appears = trunk(o.x() + 1.25, o.y());
+      }
+      after = CylinderForest<double>({appears});
+      return after;
+    });
+    reports.push_back(loop.reports);
+    setpoints.push_back(loop.setpoints);
+  }
+  REQUIRE(reports[0].size() == reports[1].size());
+  int unsafe = 0;
+  for (std::size_t i = 0; i < reports[0].size(); ++i) {
+    const CycleReport &a = reports[0][i], &b = reports[1][i];
+    INFO("cycle " << i);
+    CHECK(a.outcome == b.outcome);
+    CHECK(a.committed_safe == b.committed_safe);
+    CHECK(a.stop_verified == b.stop_verified);
+    CHECK(a.braking == b.braking);
+    CHECK(a.plan_status == b.plan_status);
+    CHECK(a.stop_status == b.stop_status);
+    CHECK(a.message == b.message);
+    unsafe += !a.committed_safe;
+  }
+  CHECK(unsafe >= 1);
+  REQUIRE(setpoints[0].size() == setpoints[1].size());
+  for (std::size_t i = 0; i < setpoints[0].size(); ++i) {
+    CHECK(setpoints[0][i].position == setpoints[1][i].position);
+    CHECK(setpoints[0][i].velocity == setpoints[1][i].velocity);
+  }
+}
+
+TEST_CASE(
     "a hovering drone the map puts inside an obstacle backs out and says so; it returns "
     "to the goal once the map clears",
     "[flight][manager]") {

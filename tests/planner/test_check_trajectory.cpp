@@ -141,3 +141,65 @@ TEST_CASE("check_trajectory's maximum acceleration is exact over a window") {
   CHECK(tail.max_acceleration == Approx(brute_tail).epsilon(1e-6));
   CHECK(tail.max_acceleration < all.max_acceleration);
 }
+
+TEST_CASE("check_trajectory without evaluating certified samples: the same verdict and queries",
+          "[planner][check]") {
+  // evaluate_all_samples = false skips the samples a bound on the speed certifies from the
+  // last queried one. The samples it queries are those of the full check (a sample the speed
+  // bound certifies is one the exact bound certifies too), so the verdict, the query count and
+  // a failing check's certified clearance are the same; the other clearances are lower bounds.
+  struct Counting {
+    OneTrunk trunk;
+    mutable int queries = 0;
+    double operator()(const Eigen::Vector3d& p, Eigen::Vector3d* g) const {
+      ++queries;
+      return trunk(p, g);
+    }
+  };
+  Eigen::Matrix3Xd q(3, 14);
+  for (int i = 0; i < 14; ++i) q.col(i) << 0.5 * i, 0.3 * std::sin(0.7 * i), 0.02 * i * i;
+  const UniformBSpline<double, 3> spline(q, 0.25);  // ~2 m/s, curved, past x = 3
+  int passes = 0, failures = 0, skipped = 0;
+  for (const double y0 : {2.0, 0.9, 0.6, 0.45, 0.35, 0.3, 0.1, -0.2}) {
+    for (const double t_begin : {0.0, 0.37}) {
+      INFO("trunk at y " << y0 << ", window from " << t_begin << " s");
+      TrajectoryCheckParams params;
+      params.v_max = params.a_max = 100.0;
+      params.lipschitz = 1.0;
+      params.check_step = 0.02;
+      params.t_begin = t_begin;
+      Counting all{OneTrunk{y0}}, bounded{OneTrunk{y0}};
+      const auto a = check_trajectory(all, spline, params);
+      params.evaluate_all_samples = false;
+      const auto b = check_trajectory(bounded, spline, params);
+      CHECK(a.passed() == b.passed());
+      CHECK(a.collision_free == b.collision_free);
+      CHECK(a.within_limits == b.within_limits);
+      CHECK(a.samples == b.samples);
+      CHECK(all.queries == bounded.queries);
+      CHECK(a.max_acceleration == b.max_acceleration);
+      CHECK(b.max_speed <= a.max_speed);
+      CHECK(b.min_clearance <= a.min_clearance);
+      CHECK(b.certified_clearance <= a.certified_clearance);
+      if (!a.collision_free) {
+        CHECK(b.certified_clearance == a.certified_clearance);
+        CHECK(b.worst_time == a.worst_time);
+      }
+      passes += a.passed();
+      failures += !a.passed();
+      skipped += b.max_speed < a.max_speed || b.min_clearance < a.min_clearance;
+      // A speed limit below the speed bound needs every speed: nothing is skipped.
+      params.v_max = 0.5 * a.max_speed;
+      const auto c = check_trajectory(OneTrunk{y0}, spline, params);
+      params.evaluate_all_samples = true;
+      const auto d = check_trajectory(OneTrunk{y0}, spline, params);
+      CHECK_FALSE(c.within_limits);
+      CHECK(c.max_speed == d.max_speed);
+      CHECK(c.min_clearance == d.min_clearance);
+      CHECK(c.certified_clearance == d.certified_clearance);
+    }
+  }
+  CHECK(passes >= 4);
+  CHECK(failures >= 4);
+  CHECK(skipped >= 4);  // the bound did skip samples
+}

@@ -123,6 +123,12 @@ struct FlightManagerParams {
   /// stops). Coarser than the planner's 0.01 s: the certification margin (h/2)(|v| + h |a|max)
   /// is 2 cm at 2 m/s, and the checks cost a third.
   double check_step = 0.02;
+  /// TrajectoryCheckParams::evaluate_all_samples of the manager's checks. false (the
+  /// default): a sample that the last queried one already certifies through a bound on the
+  /// speed is not evaluated (most samples of a stop lie far from any obstacle); the verdicts
+  /// are those of evaluating every sample, so the flight is the same. true: evaluate them all
+  /// (for comparisons).
+  bool evaluate_all_samples = false;
 };
 
 /// The committed trajectory: `plan` until branch_time, then `stop` (ends at rest). A plan that
@@ -417,8 +423,10 @@ class FlightManager {
     c.a_max = std::numeric_limits<double>::infinity();
     c.check_step = params_.check_step;
     // Certified without a query where the last queried sample's distance already clears
-    // (|grad d| <= 1, the distance-field contract): the same verdict, fewer queries.
+    // (|grad d| <= 1, the distance-field contract): the same verdict, fewer queries; and
+    // without evaluating the trajectory where a bound on its speed shows that.
     c.lipschitz = 1.0;
+    c.evaluate_all_samples = params_.evaluate_all_samples;
     return c;
   }
 

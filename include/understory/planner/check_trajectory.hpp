@@ -47,6 +47,18 @@ struct TrajectoryCheckParams {
   /// sample, since a sample the bound cannot certify is queried and judged as before.
   /// 0 (the default): every sample is queried. The planner uses 1, the contract's bound.
   double lipschitz = 0.0;
+  /// With lipschitz > 0 (static fields, no speed_limit): true (the default) evaluates the
+  /// trajectory at every sample. false: a sample that a bound already certifies is not even
+  /// evaluated. The bound is the one above with |p - p0| <= s (t - t0), s the largest speed
+  /// the window's velocity control points allow (a B-spline lies in the convex hull of its
+  /// control points), and the margin with s for |v|; used only when s is within the speed
+  /// limit (so that no unevaluated sample could fail it). The verdict is the same as with
+  /// true (a sample the bound cannot certify is evaluated and judged as before), and so is
+  /// certified_clearance when the check fails (the samples below the drone radius are all
+  /// evaluated); min_clearance and a passing certified_clearance are then lower bounds, and
+  /// max_speed is over the evaluated samples only. The flight manager's clearance checks use
+  /// false: most samples of a stop lie far from any obstacle.
+  bool evaluate_all_samples = true;
   /// Clearance-bounded speed limit (issue 19; none: not checked): every sample must have
   /// |v(t)| <= (1 + limit_tolerance) v_limit(d(p(t))), or lie under the braking allowance.
   std::optional<SpeedLimit<double>> speed_limit;
@@ -161,14 +173,63 @@ TrajectoryCheck check_trajectory(const Field& field, const UniformBSpline<double
   }
   const int samples = 1 + static_cast<int>(wanted);
   const double h = (t1 - t0) / samples;  // s between samples
+  // evaluate_all_samples false: s, the largest |v| the velocity control points of the segments
+  // the window touches allow, and the margin (h/2)(s + h |a|max) that bounds every sample's.
+  double speed_bound = std::numeric_limits<double>::infinity();
+  if (!params.evaluate_all_samples && params.lipschitz > 0.0 && !params.speed_limit &&
+      !is_time_aware_field_v<Field, double>) {
+    const Eigen::Index segments = trajectory.num_control_points() - 3;
+    const auto segment_of = [&](double t) {
+      return std::min<Eigen::Index>(segments - 1,
+                                    static_cast<Eigen::Index>(std::floor(t / trajectory.dt())));
+    };
+    const Eigen::Index first = std::max<Eigen::Index>(0, segment_of(t0));
+    const Eigen::Index last = std::max(first, segment_of(t1));
+    double s2 = 0.0;
+    for (Eigen::Index i = first; i <= last + 2; ++i)
+      s2 = std::max(s2, trajectory.velocity_control_point(i).squaredNorm());
+    speed_bound = std::sqrt(s2);
+    if (!(speed_bound <= params.v_max * (1.0 + params.limit_tolerance)))
+      speed_bound = std::numeric_limits<double>::infinity();  // every speed is needed
+  }
+  const bool skip_unevaluated = std::isfinite(speed_bound);
+  const double margin_bound = 0.5 * h * (speed_bound + h * c.max_acceleration);
+  const double rate = params.lipschitz * speed_bound;  // m/s: how fast the bound falls
   c.min_clearance = std::numeric_limits<double>::infinity();
   c.certified_clearance = std::numeric_limits<double>::infinity();
   Eigen::Vector3d anchor = Eigen::Vector3d::Zero();  // m, the last queried sample (static)
   double anchor_d = -std::numeric_limits<double>::infinity();
+  // evaluate_all_samples false: the last evaluated sample's time (s) and lower bound on d
+  // (m; its d if queried, else the bound from the anchor), from which the speed bound gives
+  // sample j the lower bound d_skip(j) (non-increasing in j).
+  double base_t = 0.0, base_d = -std::numeric_limits<double>::infinity();
+  auto d_skip = [&](int j) { return base_d - rate * ((t0 + h * j) - base_t); };
   for (int k = 0; k <= samples; ++k) {
     if (deadline.poll()) {
       c.deadline_expired = true;
       return c;
+    }
+    if (skip_unevaluated && d_skip(k) - margin_bound >= params.drone_radius) {
+      // Samples k..last are certified by the speed bound from the last evaluated sample: not
+      // evaluated. Each would pass the anchor's bound too (|p_j - anchor| <= |p_base -
+      // anchor| + s (t_j - t_base)), so none of them would have been queried: the queried
+      // samples, and so the verdict, are those of evaluating every sample. The bound falls
+      // with j, so the last one's is the run's least and the test at `last` (exact, the same
+      // expression) covers the run.
+      const double reach =
+          rate > 0.0 && h > 0.0
+              ? std::floor((base_t + (base_d - margin_bound - params.drone_radius) / rate - t0) / h)
+              : static_cast<double>(samples);
+      int last = static_cast<int>(std::max<double>(k, std::min<double>(samples, reach)));
+      while (last > k && !(d_skip(last) - margin_bound >= params.drone_radius)) --last;
+      c.samples += last - k + 1;
+      c.min_clearance = std::min(c.min_clearance, d_skip(last));
+      if (d_skip(last) - margin_bound < c.certified_clearance) {
+        c.certified_clearance = d_skip(last) - margin_bound;
+        c.worst_time = t0 + h * last;
+      }
+      k = last;
+      continue;
     }
     const double t = t0 + h * k;
     const Eigen::Vector3d p = trajectory.position(t);
@@ -189,6 +250,8 @@ TrajectoryCheck check_trajectory(const Field& field, const UniformBSpline<double
         anchor_d = d;
       }
       d_bound = d;
+      base_t = t;
+      base_d = d;
     }
     ++c.samples;
     if (!std::isfinite(d) || !std::isfinite(speed)) {
