@@ -174,13 +174,15 @@ TEST_CASE("A* does not query a node that a blocked neighbour's distance already 
     log.clear();
     const auto& r = bounded.search(world, start, goal, box_min, box_max);
     REQUIRE(r.status == Status::success);
-    for (std::size_t i = 0; i < log.size(); ++i) {
-      if (log[i].second >= 0.5) continue;
+    std::vector<std::pair<Vec, double>> blocked;  // the blocked queries so far
+    for (const auto& q : log) {
+      if (q.second >= 0.5) continue;
       ++blocked_queries;
-      for (std::size_t j = 0; j < i; ++j) {
-        const double gap = (log[i].first - log[j].first).norm();
-        if (log[j].second < 0.5 && gap < 0.18 && log[j].second + gap < 0.5 - 1e-6) ++ruled_out;
+      for (const auto& earlier : blocked) {
+        const double gap = (q.first - earlier.first).norm();
+        if (gap < 0.18 && earlier.second + gap < 0.5 - 1e-6) ++ruled_out;
       }
+      blocked.push_back(q);
     }
     understory::AStarParams<double> no_bound;
     no_bound.lipschitz = 0.0;

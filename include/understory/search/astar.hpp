@@ -554,9 +554,14 @@ class AStar {
   };
   static constexpr int kMaxBlockers = 32;
   static constexpr Scalar kBlockerMargin = Scalar(1e-9);
+  static constexpr Scalar kUpperBoundFloor = Scalar(0);  // m, see add_blocker
 
   // Static fields with lipschitz > 0 only: a time-aware field's lower bounds are over windows
-  // that differ from point to point, so one point's value does not bound another's.
+  // that differ from point to point, so one point's value does not bound another's. Only
+  // distances > 0 bound upwards (kUpperBoundFloor): a field that reads a negative constant in
+  // unknown space (VoxelEsdf's OutsidePolicy::occupied, EsdfMap's UnknownPolicy::occupied)
+  // jumps down at the map's face, and a bound taken out there would wall in the free nodes
+  // inside (tests/robustness: a goal just outside the map).
   template <typename Field>
   void add_blocker(const Vector3<Scalar>& q, Scalar d_q) {
     if constexpr (is_time_aware_field_v<Field, Scalar>) {
@@ -564,7 +569,7 @@ class AStar {
       (void)d_q;
     } else {
       const Scalar L = params_.lipschitz;
-      if (!(L > Scalar(0)) || !std::isfinite(d_q)) return;
+      if (!(L > Scalar(0)) || !std::isfinite(d_q) || !(d_q > kUpperBoundFloor)) return;
       const Scalar thresholds[2] = {params_.clearance, escape_clearance_};
       Blocker b{q, {Scalar(0), Scalar(0)}};
       for (int t = 0; t < 2; ++t) {
@@ -597,9 +602,10 @@ class AStar {
   // d(m) <= d + L * step. The neighbours this proves blocked (below the clearance, or below
   // escape_clearance_ inside the escape ball) are decided now and never queried (is_free keeps
   // the decision): the query would give the same for any field within the bound, so the
-  // expansions and the path are unchanged. d is NaN when the node was not queried here.
+  // expansions and the path are unchanged. d is NaN when the node was not queried here; a
+  // d <= 0 bounds nothing (add_blocker: a field's jump down at a map face).
   void rule_out_neighbours(Index idx, Scalar d) {
-    if (!(params_.lipschitz > Scalar(0)) || !std::isfinite(d)) return;
+    if (!(params_.lipschitz > Scalar(0)) || !std::isfinite(d) || !(d > kUpperBoundFloor)) return;
     const Scalar below = params_.clearance - kBlockerMargin;
     if (!(d + class_drop_[0] < below)) return;  // not even the nearest neighbours
     const Coords c = coords(idx);
