@@ -4,7 +4,7 @@
 //   bench_reproduction [--seeds N] [--jobs J] [--csv FILE] [--md FILE] [--cells all|paper]
 //                      [--lambda-a W1,W2,...] [--variants full,...] [--shard K/N]
 //                      [--first-seed S] [--profile V_NEAR,D_NEAR] [--speed-margin M]
-//                      [--timing on|off]
+//                      [--timing on|off] [--stop-margin M]
 //                      [--map perfect,occupancy]
 //   bench_reproduction --merge A.csv B.csv ... [--csv FILE] [--md FILE]
 //
@@ -24,6 +24,7 @@
 // --first-seed S: seeds S..S+N-1 (default 1), to check the bounded policies on other seeds.
 // --profile V_NEAR,D_NEAR and --speed-margin M override SpeedLimitParams' v_near, d_near
 // ("bounded-profile") and speed_margin (both bounded variants).
+// --stop-margin M (m): StopParams::preferred_margin of every flight's stops (default 0: off).
 // --shard K/N flies only the jobs k (0-based index in the cell x variant x seed list) with
 // k mod N = K - 1, and writes their CSV (and tables only if --md is given).
 // --merge reads shard CSVs (of one campaign, same options), sorts their rows by job and writes
@@ -78,6 +79,8 @@ double g_profile_v_near = -1, g_profile_d_near = -1, g_speed_margin = -1;
 /// --field-error E (m): SpeedLimitParams::field_error of the bounded variants (negative: the
 /// simulation map's bound, sim_map_field_error()).
 double g_field_error = -1;
+/// --stop-margin M (m): StopParams::preferred_margin of every flight's stops (0: the default).
+double g_stop_margin = 0;
 
 /// The planner of a variant at a cell's S_max: the survey preset, or the clearance-bounded
 /// profile at its defaults, or Table 1 with the paper's policy.
@@ -151,6 +154,7 @@ Row fly_one(const Cell& cell, const Variant& variant, std::uint64_t seed) {
   }
   understory::FlightParams params;
   params.planner = planner_of(variant, cell.s_max);
+  params.stop.preferred_margin = g_stop_margin;
   if (world_params) {
     // Branches reach 5 m above the ground plus their length: a 6.5 m map from 0.5 m below the
     // ground (under the start; the floor follows the ground) sees them and the ground.
@@ -491,6 +495,8 @@ int main(int argc, char** argv) {
       g_speed_margin = std::atof(argv[i]);
     else if (!std::strcmp(argv[i - 1], "--field-error"))
       g_field_error = std::atof(argv[i]);
+    else if (!std::strcmp(argv[i - 1], "--stop-margin"))
+      g_stop_margin = std::atof(argv[i]);
     else if (!std::strcmp(argv[i - 1], "--profile")) {
       if (std::sscanf(argv[i], "%lf,%lf", &g_profile_v_near, &g_profile_d_near) != 2) {
         std::fprintf(stderr, "--profile: v_near,d_near (m/s, m)\n");

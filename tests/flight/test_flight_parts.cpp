@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <random>
 #include <sstream>
 
@@ -436,4 +437,71 @@ TEST_CASE("a setpoint stream samples at its fixed rate and carries the heading",
   SetpointStream bad(p, 0.0, 0.0);
   CHECK_FALSE(bad.valid());
   CHECK(std::isnan(bad.next(t).position.x()));
+}
+
+TEST_CASE("a stop that keeps a margin still verifies when the map moves a surface by a voxel",
+          "[flight][stop]") {
+  // At 3 m/s along x, a trunk's surface 0.27 m beside the path 1.8 m ahead: the 2 m/s^2 stop
+  // passes it at 0.27 m and verifies against the 0.2 m drone radius. Then the map moves the
+  // surface 0.1 m towards the path (a voxel of bark observed free turns occupied, as in the
+  // presets campaign C, docs/flight.md): that stop no longer verifies, so no verified stop is
+  // held. With preferred_margin = 0.1 m the held stop is the harder one that keeps 0.3 m, and
+  // it still verifies after the move.
+  auto trunk_at = [](double x, double y, double r) {
+    Trunk<double> t;
+    t.center = Eigen::Vector2d(x, y);
+    t.radius = r;
+    t.base = -5.0;
+    t.top = 20.0;
+    return CylinderForest<double>({t});
+  };
+  const CylinderForest<double> seen = trunk_at(1.8, 0.42, 0.15);
+  const CylinderForest<double> moved = trunk_at(1.8, 0.42, 0.25);  // the surface a voxel nearer
+  State<double> start;
+  start.position << 0.0, 0.0, 1.0;
+  start.velocity << 3.0, 0.0, 0.0;
+  TrajectoryCheckParams check;  // as the flight manager's re-check
+  check.v_max = check.a_max = std::numeric_limits<double>::infinity();
+  check.check_step = 0.02;
+  check.lipschitz = 1.0;
+  check.evaluate_all_samples = false;
+  auto recheck = [&](const CylinderForest<double>& field, const StopResult& s) {
+    TrajectoryCheckParams c = check;
+    c.start_time = s.trajectory.start_time;
+    return check_trajectory(field, s.trajectory.spline, c).passed();
+  };
+  StopParams margin;
+  margin.preferred_margin = 0.1;
+  const StopResult plain = make_stop_trajectory(seen, start, nullptr, 0.0, StopParams{}, check);
+  const StopResult kept = make_stop_trajectory(seen, start, nullptr, 0.0, margin, check);
+  REQUIRE(plain.status == Status::success);
+  REQUIRE(kept.status == Status::success);
+  CHECK(plain.deceleration == 2.0);
+  CHECK(kept.deceleration > plain.deceleration);
+  CHECK(recheck(seen, plain));
+  CHECK(recheck(seen, kept));
+  CHECK_FALSE(recheck(moved, plain));  // the violation of campaign C
+  CHECK(recheck(moved, kept));
+  // The stop leaves the start exactly and ends at rest either way.
+  CHECK((kept.trajectory.at(0.0).velocity - start.velocity).norm() < 1e-9);
+  CHECK(kept.trajectory.at(kept.trajectory.end_time()).velocity.norm() == 0.0);
+  // Where no stop keeps the margin (a wall-like trunk 0.27 m beside the whole stop), the stop
+  // is the one made without it, bit for bit.
+  const CylinderForest<double> wall = trunk_at(1.0, 5.27, 5.0);
+  const StopResult wall_plain =
+      make_stop_trajectory(wall, start, nullptr, 0.0, StopParams{}, check);
+  const StopResult wall_kept = make_stop_trajectory(wall, start, nullptr, 0.0, margin, check);
+  REQUIRE(wall_plain.status == Status::success);
+  REQUIRE(wall_kept.status == Status::success);
+  CHECK(wall_kept.deceleration == wall_plain.deceleration);
+  CHECK(wall_kept.trajectory.spline.control_points() ==
+        wall_plain.trajectory.spline.control_points());
+  CHECK(wall_kept.trajectory.spline.dt() == wall_plain.trajectory.spline.dt());
+  // A NaN or negative margin is refused by name.
+  margin.preferred_margin = -0.1;
+  CHECK(make_stop_trajectory(seen, start, nullptr, 0.0, margin, check).status ==
+        Status::invalid_parameters);
+  margin.preferred_margin = std::nan("");
+  CHECK(make_stop_trajectory(seen, start, nullptr, 0.0, margin, check).status ==
+        Status::non_finite_input);
 }

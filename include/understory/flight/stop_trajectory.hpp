@@ -62,6 +62,17 @@ struct StopParams {
   /// m, the repair moves the targets to at least the drone radius plus this: room for the
   /// fit's rounding and the check's certification margin between samples.
   double repair_margin = 0.05;
+  /// m, 0 (the default): off. When > 0, a stop is sought that keeps this much clearance
+  /// beyond the drone radius: room for the map's boundary to move towards a held stop (an
+  /// occupancy map can turn a voxel it observed free into an obstacle after a few noisy hits,
+  /// moving a trunk's surface by a voxel; docs/flight.md, "What the guarantee covers"). The
+  /// attempts are checked against drone radius + preferred_margin (one check gives both
+  /// verdicts: below that every sample is evaluated and queried); one that clears only the
+  /// drone radius is kept and the attempts go on harder; if none keeps the margin, the first
+  /// that cleared the radius is returned: the stop made with 0, bit for bit. The repair stays
+  /// at the drone radius. A held stop is then often a harder one (from 3 m/s, 3.75 instead of
+  /// 2 m/s^2) beside trunks, and a cycle may need up to `attempts` fits instead of one.
+  double preferred_margin = 0.0;
 };
 
 /// success, invalid_parameters or non_finite_input; Status::field_non_finite when the check
@@ -81,7 +92,8 @@ struct StopResult {
 inline std::string check_stop_params(const StopParams& p) {
   if (!std::isfinite(p.deceleration) || !std::isfinite(p.min_deceleration) ||
       !std::isfinite(p.max_deceleration) || !std::isfinite(p.max_acceleration) ||
-      !std::isfinite(p.knot_spacing) || !std::isfinite(p.jerk) || !std::isfinite(p.repair_margin))
+      !std::isfinite(p.knot_spacing) || !std::isfinite(p.jerk) || !std::isfinite(p.repair_margin) ||
+      !std::isfinite(p.preferred_margin))
     return "a stop parameter is NaN or inf";
   if (!(p.min_deceleration > 0) || !(p.min_deceleration <= p.deceleration) ||
       !(p.deceleration <= p.max_deceleration) || !(p.max_deceleration <= p.max_acceleration))
@@ -90,6 +102,7 @@ inline std::string check_stop_params(const StopParams& p) {
   if (p.attempts < 1) return "stop attempts must be >= 1";
   if (p.repair_passes < 0 || p.repair_passes > 100 || !(p.repair_margin >= 0))
     return "need 0 <= stop repair_passes <= 100 and repair_margin >= 0 m";
+  if (!(p.preferred_margin >= 0)) return "need stop preferred_margin >= 0 m";
   return {};
 }
 
@@ -487,8 +500,17 @@ StopResult make_stop_trajectory(const Field& field, const State<double>& start,
       best = candidate;
     }
   };
+  // StopParams::preferred_margin: the plain attempts are checked against the radius plus the
+  // margin; `fallback` keeps the first that cleared the radius only.
+  const double radius = check.drone_radius;
+  const bool prefer = params.preferred_margin > 0.0;
+  TrajectoryCheckParams check_margin = check;
+  check_margin.drone_radius = radius + params.preferred_margin;
+  StopResult fallback;
+  bool margin_only = false;  // the last attempt cleared the radius, not the margin
   // One attempt: fit the targets, check; true when the stop verified (r holds it).
-  auto attempt_with = [&](double h, bool repaired) -> bool {
+  auto attempt_with = [&](double h, bool repaired, const TrajectoryCheckParams& with) -> bool {
+    margin_only = false;
     Status fit_status;
     r.trajectory = detail::fit_stop(points, start, h, t_branch, fit_status, buffers);
     r.deceleration = deceleration;
@@ -497,7 +519,22 @@ StopResult make_stop_trajectory(const Field& field, const State<double>& start,
       r.message = std::string("the stop's fit failed: ") + to_string(fit_status);
       return true;
     }
-    r.check = check_trajectory(field, r.trajectory.spline, check);
+    r.check = check_trajectory(field, r.trajectory.spline, with);
+    if (!r.check.passed() && with.drone_radius != radius) {
+      // Against the radius, from the same check: every sample below radius + margin was
+      // evaluated and queried, so the least certified clearance is exact below it.
+      r.check.collision_free = r.check.certified_clearance >= radius;
+      if (r.check.passed()) {
+        margin_only = true;
+        if (!fallback.trajectory.valid()) {
+          fallback = std::move(r);
+          fallback.status = Status::success;
+          fallback.message = "ok (without the preferred margin: none kept it)";
+        }
+        r.status = Status::unsafe_after_retries;
+        return false;
+      }
+    }
     if (r.check.passed()) {
       r.status = Status::success;
       r.message = repaired ? "ok (moved away from the obstacle along the distance gradient)" : "ok";
@@ -524,9 +561,9 @@ StopResult make_stop_trajectory(const Field& field, const State<double>& start,
   std::vector<double> collided;  // m/s^2, decelerations whose stop left free space
   for (int attempt = 0; attempt < params.attempts; ++attempt) {
     const double h = detail::stop_points(start, path, deceleration, params, points, s_at);
-    if (attempt_with(h, false)) return r;
+    if (attempt_with(h, false, prefer ? check_margin : check)) return r;
     if (r.status == Status::unsafe_after_retries) {
-      collided.push_back(deceleration);
+      if (!margin_only) collided.push_back(deceleration);
       if (deceleration >= params.max_deceleration) break;
       deceleration =
           std::min(params.max_deceleration, 0.5 * (deceleration + params.max_deceleration) + 0.25);
@@ -535,6 +572,7 @@ StopResult make_stop_trajectory(const Field& field, const State<double>& start,
       deceleration = std::max(params.min_deceleration, 0.8 * deceleration);
     }
   }
+  if (fallback.trajectory.valid()) return fallback;
   if (params.repair_passes > 0) {
     for (const double a : collided) {
       deceleration = a;
@@ -542,7 +580,7 @@ StopResult make_stop_trajectory(const Field& field, const State<double>& start,
       if (!detail::push_clear(field, points, h, t_branch, check.drone_radius + params.repair_margin,
                               deceleration, params.repair_passes))
         break;  // nothing to move: the same for every deceleration
-      if (attempt_with(h, true)) return r;
+      if (attempt_with(h, true, check)) return r;
     }
   }
   return best.trajectory.valid() ? best : r;
