@@ -49,15 +49,16 @@ struct TrajectoryCheckParams {
   double lipschitz = 0.0;
   /// With lipschitz > 0 (static fields, no speed_limit): true (the default) evaluates the
   /// trajectory at every sample. false: a sample that a bound already certifies is not even
-  /// evaluated. The bound is the one above with |p - p0| <= s (t - t0), s the largest speed
-  /// the window's velocity control points allow (a B-spline lies in the convex hull of its
-  /// control points), and the margin with s for |v|; used only when s is within the speed
-  /// limit (so that no unevaluated sample could fail it). The verdict is the same as with
-  /// true (a sample the bound cannot certify is evaluated and judged as before), and so is
-  /// certified_clearance when the check fails (the samples below the drone radius are all
-  /// evaluated); min_clearance and a passing certified_clearance are then lower bounds, and
-  /// max_speed is over the evaluated samples only. The flight manager's clearance checks use
-  /// false: most samples of a stop lie far from any obstacle.
+  /// evaluated. The bound starts from the last evaluated sample p_e (its queried d, or its
+  /// bound from p0) with |p - p_e| <= s (t - t_e), s the largest speed the window's velocity
+  /// control points allow (a B-spline lies in the convex hull of its control points), and
+  /// the margin with s for |v|; used only when s is within the speed limit (so that no
+  /// unevaluated sample could fail it). A sample it certifies is one the bound from p0
+  /// certifies too, so the field is queried at the same samples as with true: the same
+  /// verdict, and the same certified_clearance and worst_time when the check fails (the
+  /// samples below the drone radius are all evaluated); min_clearance and a passing
+  /// certified_clearance are then lower bounds, and max_speed is over the evaluated samples. The
+  /// flight manager's clearance checks use false: most samples of a stop lie far from any obstacle.
   bool evaluate_all_samples = true;
   /// Clearance-bounded speed limit (issue 19; none: not checked): every sample must have
   /// |v(t)| <= (1 + limit_tolerance) v_limit(d(p(t))), or lie under the braking allowance.
