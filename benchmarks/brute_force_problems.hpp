@@ -3,8 +3,6 @@
 // stand (100 m x 60 m, seed 16), start 0-2 m/s within +-23 deg of the goal direction, goals
 // 6-9 m away (even problems: the plan stops there) or 36 m away (odd: a local plan to the
 // horizon); the field scans the 100 trunks nearest to the start plus the ground.
-// The same generator as bench_planner.cpp's (kept in step by hand: the two must give the same
-// problems for the figures of docs/performance.md to compare).
 #pragma once
 
 #include <algorithm>
