@@ -5,7 +5,8 @@
 //                      [--lambda-a W1,W2,...] [--variants full,...] [--shard K/N]
 //                      [--first-seed S] [--profile V_NEAR,D_NEAR] [--speed-margin M]
 //                      [--timing on|off] [--stop-margin M]
-//                      [--map perfect,occupancy]
+//                      [--map perfect,occupancy] [--precondition on|off] [--plateau-delta D]
+//                      [--ground-margin M]
 //   bench_reproduction --merge A.csv B.csv ... [--csv FILE] [--md FILE]
 //
 // --cells dense-2 (or sparse-3, mixed-2, ...) runs one modelled-tracking cell; --cells presets
@@ -25,6 +26,11 @@
 // --profile V_NEAR,D_NEAR and --speed-margin M override SpeedLimitParams' v_near, d_near
 // ("bounded-profile") and speed_margin (both bounded variants).
 // --stop-margin M (m): StopParams::preferred_margin of every flight's stops (default 0: off).
+// --precondition on|off sets PlannerParams::precondition_back_end of every variant, and
+// --plateau-delta D its solver's plateau test (LbfgsParameters::delta), both to compare back
+// ends on the same flights (default: the planner's).
+// --ground-margin M (m): FlightParams::ground_margin_m of the dense and sparse cells (default:
+// FlightParams' own; the world presets always map their ground).
 // --shard K/N flies only the jobs k (0-based index in the cell x variant x seed list) with
 // k mod N = K - 1, and writes their CSV (and tables only if --md is given).
 // --merge reads shard CSVs (of one campaign, same options), sorts their rows by job and writes
@@ -81,6 +87,11 @@ double g_profile_v_near = -1, g_profile_d_near = -1, g_speed_margin = -1;
 double g_field_error = -1;
 /// --stop-margin M (m): StopParams::preferred_margin of every flight's stops (0: the default).
 double g_stop_margin = 0;
+/// --precondition on|off (-1: the planner's default) and --plateau-delta D (negative: default).
+int g_precondition = -1;
+double g_plateau_delta = -1;
+/// --ground-margin M (NaN: FlightParams' default).
+double g_ground_margin = std::nan("");
 
 /// The planner of a variant at a cell's S_max: the survey preset, or the clearance-bounded
 /// profile at its defaults, or Table 1 with the paper's policy.
@@ -99,6 +110,8 @@ understory::PlannerParams planner_of(const Variant& variant, double s_max) {
         g_field_error >= 0 ? g_field_error : understory::sim_map_field_error(p.resolution);
   p.s_max = s_max;
   p.v_max = s_max;
+  if (g_precondition >= 0) p.precondition_back_end = g_precondition == 1;
+  if (g_plateau_delta >= 0) p.solver.delta = g_plateau_delta;
   // fly()'s budget (60 s of wall clock), not PlannerParams' 0.05 s: with the latter a plan
   // that a loaded machine slows past 50 ms ends deadline_exceeded (a late cycle), and the
   // flights depended on the host's load (FlightParams::planner).
@@ -155,6 +168,7 @@ Row fly_one(const Cell& cell, const Variant& variant, std::uint64_t seed) {
   understory::FlightParams params;
   params.planner = planner_of(variant, cell.s_max);
   params.stop.preferred_margin = g_stop_margin;
+  if (!std::isnan(g_ground_margin)) params.ground_margin_m = g_ground_margin;
   if (world_params) {
     // Branches reach 5 m above the ground plus their length: a 6.5 m map from 0.5 m below the
     // ground (under the start; the floor follows the ground) sees them and the ground.
@@ -497,7 +511,17 @@ int main(int argc, char** argv) {
       g_field_error = std::atof(argv[i]);
     else if (!std::strcmp(argv[i - 1], "--stop-margin"))
       g_stop_margin = std::atof(argv[i]);
-    else if (!std::strcmp(argv[i - 1], "--profile")) {
+    else if (!std::strcmp(argv[i - 1], "--ground-margin"))
+      g_ground_margin = std::atof(argv[i]);
+    else if (!std::strcmp(argv[i - 1], "--plateau-delta"))
+      g_plateau_delta = std::atof(argv[i]);
+    else if (!std::strcmp(argv[i - 1], "--precondition")) {
+      if (std::strcmp(argv[i], "on") && std::strcmp(argv[i], "off")) {
+        std::fprintf(stderr, "--precondition: on or off\n");
+        return 2;
+      }
+      g_precondition = std::strcmp(argv[i], "on") == 0 ? 1 : 0;
+    } else if (!std::strcmp(argv[i - 1], "--profile")) {
       if (std::sscanf(argv[i], "%lf,%lf", &g_profile_v_near, &g_profile_d_near) != 2) {
         std::fprintf(stderr, "--profile: v_near,d_near (m/s, m)\n");
         return 2;

@@ -305,6 +305,24 @@ constexpr int kSeed44Voxels[][4] = {
     {80, 48, 9, 9},   {80, 48, 11, 15}, {80, 48, 17, 18}, {80, 48, 20, 20}, {80, 48, 22, 23},
     {80, 48, 25, 26}, {80, 48, 28, 28}, {80, 48, 30, 31}, {80, 48, 33, 34}, {80, 48, 36, 36},
 };
+
+// A 100 x 100 x `height` window at 0.1 m from `origin` (m) with the voxel runs {x, y, z0, z1}
+// (z0..z1 inclusive) occupied.
+template <std::size_t N>
+understory::VoxelEsdf<double> map_from_runs(const Eigen::Vector3d& origin, int height,
+                                            const int (&runs)[N][4]) {
+  understory::VoxelEsdf<double>::Params params;
+  params.origin = origin;
+  params.resolution = 0.1;
+  params.size = Eigen::Vector3i(100, 100, height);
+  understory::VoxelEsdf<double> map(params);
+  REQUIRE(map.status() == Status::success);
+  for (const auto& run : runs)
+    for (int z = run[2]; z <= run[3]; ++z)
+      REQUIRE(map.set_occupied(Eigen::Vector3i(run[0], run[1], z)));
+  map.update();
+  return map;
+}
 }  // namespace
 
 TEST_CASE("a preconditioned plan that crossed a trunk between control points now flies around it",
@@ -314,16 +332,8 @@ TEST_CASE("a preconditioned plan that crossed a trunk between control points now
   // m apart; every retry with the raised collision weight came back through it (-0.096 m after
   // 4 optimisations) until the retries read J_c at the point of the curve where the post-check
   // found the collision (cost/curve_collision_cost.hpp).
-  understory::VoxelEsdf<double>::Params map_params;
-  map_params.origin = Eigen::Vector3d(9.8999999999999986, -4.3000000000000025, -1.0);
-  map_params.resolution = 0.1;
-  map_params.size = Eigen::Vector3i(100, 100, 45);
-  understory::VoxelEsdf<double> map(map_params);
-  REQUIRE(map.status() == Status::success);
-  for (const auto& run : kSeed44Voxels)
-    for (int z = run[2]; z <= run[3]; ++z)
-      REQUIRE(map.set_occupied(Eigen::Vector3i(run[0], run[1], z)));
-  map.update();
+  const understory::VoxelEsdf<double> map = map_from_runs(
+      Eigen::Vector3d(9.8999999999999986, -4.3000000000000025, -1.0), 45, kSeed44Voxels);
   State<double> start;
   start.position = Eigen::Vector3d(12.285379806267319, 0.60842444313233135, 1.1477413996459489);
   start.velocity = Eigen::Vector3d(2.1857884421565488, 0.060489160224129847, 0.29698525734132647);
@@ -342,4 +352,59 @@ TEST_CASE("a preconditioned plan that crossed a trunk between control points now
   for (double t = 0.0; t <= r.trajectory.duration(); t += 0.002)
     clearance = std::min(clearance, map(r.trajectory.position(t), nullptr));
   CHECK(clearance >= params.drone_radius);
+}
+
+namespace {
+// The seed-44 flight again (dense 3 m/s, ground_margin_m = 0.5: a 100 x 100 x 55 window from
+// z = -2 m), at rest at t = 30 s where every plan of the preconditioned back end had failed
+// since 9.3 s: runs {x, y, z0, z1} of its occupied voxels above the ground (the ground voxels,
+// z index 4-5, change nothing in this plan and are left out).
+constexpr int kSeed44AtRestVoxels[][4] = {
+    {8, 6, 20, 21},   {8, 6, 23, 26},   {8, 6, 28, 31},   {8, 7, 12, 13},   {8, 7, 15, 19},
+    {8, 7, 21, 26},   {8, 7, 28, 32},   {8, 7, 34, 39},   {28, 18, 6, 6},   {28, 18, 8, 18},
+    {28, 18, 20, 30}, {28, 18, 32, 41}, {28, 18, 43, 49}, {28, 19, 6, 52},  {28, 20, 6, 52},
+    {28, 43, 6, 53},  {28, 44, 6, 54},  {29, 21, 6, 53},  {29, 42, 6, 50},  {29, 43, 6, 7},
+    {29, 43, 9, 49},  {29, 43, 51, 53}, {29, 44, 6, 48},  {29, 44, 50, 51}, {29, 45, 6, 54},
+    {30, 21, 6, 51},  {30, 45, 21, 40}, {48, 52, 7, 53},  {48, 53, 6, 54},  {48, 54, 6, 54},
+    {48, 55, 7, 53},  {49, 52, 8, 53},  {49, 55, 7, 10},  {49, 55, 12, 54}, {50, 35, 7, 10},
+    {50, 35, 12, 54}, {50, 36, 6, 54},  {50, 37, 6, 54},  {50, 38, 6, 8},   {50, 38, 10, 54},
+    {51, 35, 6, 6},   {51, 35, 8, 52},  {51, 35, 54, 54}, {51, 38, 6, 6},   {51, 38, 8, 52},
+    {51, 38, 54, 54}, {52, 38, 13, 50}, {70, 46, 6, 54},  {70, 47, 6, 54},  {70, 48, 6, 54},
+    {71, 45, 8, 10},  {71, 45, 12, 19}, {71, 45, 21, 24}, {71, 45, 26, 49}, {71, 45, 51, 54},
+    {71, 48, 6, 9},   {71, 48, 11, 54}, {75, 30, 10, 16}, {75, 30, 18, 20}, {75, 30, 22, 34},
+    {75, 30, 36, 47}, {75, 30, 49, 54}, {75, 31, 9, 10},  {75, 31, 12, 53}, {75, 32, 9, 54},
+    {76, 33, 8, 54},  {77, 33, 10, 54},
+};
+}  // namespace
+
+TEST_CASE("a preconditioned plan left inside a trunk is planned again without the preconditioner",
+          "[planner]") {
+  // From rest at (13.39, 0.75, 1.30) the preconditioned back end ends unsafe_after_retries with
+  // its curve 0.093 m inside a trunk (4 optimisations, the curve samples of
+  // cost/curve_collision_cost.hpp included); the unpreconditioned back end, from the same
+  // initial fit, flies round it after one retry. The second pass makes that plan a success.
+  const understory::VoxelEsdf<double> map = map_from_runs(
+      Eigen::Vector3d(10.899999999999999, -4.3000000000000025, -2.0), 55, kSeed44AtRestVoxels);
+  State<double> start;
+  start.position = Eigen::Vector3d(13.393695759436095, 0.75208391763657823, 1.3023574572339116);
+  PlannerParams params;
+  params.s_max = params.v_max = 3.0;
+  params.precondition_back_end = true;
+  Planner planner(params);
+  const PlanResult r = planner.plan(map, start, Eigen::Vector3d(36.0, 1.0, 3.0));
+  INFO(r.message << " after " << r.retries << " retries, " << r.solver_evaluations
+                 << " evaluations");
+  REQUIRE(r);
+  CHECK(r.unpreconditioned_fallback);
+  require_continuous_with_start(r, start);
+  double clearance = std::numeric_limits<double>::infinity();
+  for (double t = 0.0; t <= r.trajectory.duration(); t += 0.002)
+    clearance = std::min(clearance, map(r.trajectory.position(t), nullptr));
+  CHECK(clearance >= params.drone_radius);
+  // The unpreconditioned back end alone: the same plan as the second pass.
+  params.precondition_back_end = false;
+  const PlanResult plain = Planner(params).plan(map, start, Eigen::Vector3d(36.0, 1.0, 3.0));
+  REQUIRE(plain);
+  CHECK_FALSE(plain.unpreconditioned_fallback);
+  CHECK(plain.trajectory.control_points() == r.trajectory.control_points());
 }

@@ -18,6 +18,7 @@ using understory::PlanResult;
 using understory::SpeedPolicy;
 using understory::State;
 using understory::Status;
+using understory::TrajectoryCheck;
 using understory::TrajectoryCheckParams;
 using understory::UniformBSpline;
 
@@ -197,11 +198,15 @@ TEST_CASE(
   CHECK(understory::Planner::check_params(p).find("field_error") != std::string::npos);
 }
 
-TEST_CASE("bounded policy: a limit it cannot meet is speed_limit_exceeded, not a success",
+TEST_CASE("bounded policy: a limit it does not meet is speed_limit_exceeded, not a success",
           "[planner][speed_limit]") {
-  // 1 m/s towards a trunk 1.5 m ahead that it passes at 0.35 m, where the limit is 0.1 m/s:
-  // the braking allowance (0.5 a_max = 1 m/s^2 from a = 0) cannot be kept, and the time
-  // stretches only delay the braking.
+  // Towards a trunk 1.5 m ahead that the straight path passes at 0.35 m, where the limit is
+  // 0.1 m/s (v_near 0.1 m/s out to d_near 0.9 m). At 1 m/s the unpreconditioned back end finds
+  // no plan within the limit (the braking allowance, 0.5 a_max = 1 m/s^2 from a = 0, cannot be
+  // kept on its path, and the time stretches only delay the braking); the preconditioned one
+  // swerves to y = -0.87 m, outside the slow zone, and that plan passes the post-check: a
+  // success, its bound checked here again. At 1.5 m/s neither passes (measured in session 9:
+  // speed_limit_exceeded from 1.25 to 2 m/s with both back ends).
   PlannerParams params = bounded();
   params.speed_limit.v_near = 0.1;
   params.speed_limit.d_near = 0.9;
@@ -209,11 +214,38 @@ TEST_CASE("bounded policy: a limit it cannot meet is speed_limit_exceeded, not a
   start.position = Eigen::Vector3d(1.5, 0.0, 0.0);
   start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
   const Eigen::Vector3d goal(8.0, 0.0, 0.0);
-  const PlanResult r = understory::Planner(params).plan(OneTrunk{0.5}, start, goal);
-  INFO(r.message);
-  CHECK(r.status == Status::speed_limit_exceeded);
-  CHECK(r.message.find("v_limit") != std::string::npos);
-  CHECK_FALSE(r.trajectory.valid());
+  for (bool precondition : {false, true}) {
+    INFO("precondition_back_end " << precondition);
+    params.precondition_back_end = precondition;
+    const PlanResult r = understory::Planner(params).plan(OneTrunk{0.5}, start, goal);
+    INFO(r.message);
+    if (!precondition) {
+      CHECK(r.status == Status::speed_limit_exceeded);
+      CHECK(r.message.find("v_limit") != std::string::npos);
+      CHECK_FALSE(r.trajectory.valid());
+      continue;
+    }
+    REQUIRE(r);
+    TrajectoryCheckParams c;
+    c.speed_limit = params.checked_speed_limit();
+    c.start_speed = start.velocity.norm();
+    c.braking_deceleration = 0.5 * params.a_max;
+    c.limit_tolerance = params.limit_tolerance;
+    c.check_step = 0.002;
+    const TrajectoryCheck check = check_trajectory(OneTrunk{0.5}, r.trajectory, c);
+    CHECK(check.passed());
+    CHECK(check.max_speed_limit_ratio <= 1.0 + params.limit_tolerance);
+  }
+  start.velocity = Eigen::Vector3d(1.5, 0.0, 0.0);
+  for (bool precondition : {false, true}) {
+    INFO("precondition_back_end " << precondition);
+    params.precondition_back_end = precondition;
+    const PlanResult r = understory::Planner(params).plan(OneTrunk{0.5}, start, goal);
+    INFO(r.message);
+    CHECK(r.status == Status::speed_limit_exceeded);
+    CHECK(r.message.find("v_limit") != std::string::npos);
+    CHECK_FALSE(r.trajectory.valid());
+  }
   // The paper policy flies it.
   CHECK(understory::Planner(PlannerParams{}).plan(OneTrunk{0.5}, start, goal));
 }

@@ -98,13 +98,16 @@ struct PlannerParams {
   bool astar_line_of_sight = false;
   /// Back end on y = L^T x, L L^T = J_s's Hessian + Planner::kPreconditionerShift I
   /// (cost/jerk_preconditioner.hpp): about 5x fewer cost evaluations and field queries per
-  /// plan (docs/performance.md, "Query economy"), with different plans (it stops later,
-  /// further from the initial fit). Its collision retries also read J_c at the point of the
-  /// curve where the post-check found the curve inside an obstacle (cost/curve_collision_cost.hpp:
-  /// its long steps can cross a trunk between control points). Off by default: over the 300
-  /// paper-cell flights (session 8, 300/300 both ways) its paths are 0.13-0.35% longer in
-  /// every cell and its smoothness worse in two of six (dense 3 m/s: mean 44.8 against 37.7),
-  /// and the issue asks for the same or better (docs/planner.md, "Preconditioned back end").
+  /// plan (docs/performance.md, "Query economy"), with different plans (it goes further along
+  /// the same cost). Its collision retries also read J_c at the point of the curve where the
+  /// post-check found the curve inside an obstacle (cost/curve_collision_cost.hpp: its long
+  /// steps can cross a trunk between control points), and a plan whose retries still leave the
+  /// curve inside one is planned again by the unpreconditioned back end from the initial fit
+  /// (PlanResult::unpreconditioned_fallback). Off by default: over the 300 paper-cell flights
+  /// (300/300 both ways) its paths are 0.13-0.35% longer in every cell, as are those of the
+  /// unpreconditioned back end run to a tighter plateau, and the issue asks for the same or
+  /// better; with the ground mapped one of them stops after 1.5 m (docs/planner.md,
+  /// "Preconditioned back end").
   bool precondition_back_end = false;
   SpeedPolicy speed_policy = SpeedPolicy::paper;  ///< see SpeedPolicy
   /// v_limit(d) of the clearance_bounded policy (cost/speed_limit.hpp); unused by `paper`.

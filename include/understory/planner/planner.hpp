@@ -189,7 +189,11 @@ struct PlanResult {
   /// At the returned trajectory. NaN terms when the time budget ran out while it was being
   /// evaluated (after the post-check had passed: the trajectory is still valid).
   CostBreakdown<double> cost{};
-  int retries = 0;                ///< post-check retries used
+  int retries = 0;  ///< post-check retries used (optimisations - 1, both passes)
+  /// precondition_back_end: its retries ended unsafe_after_retries with the curve possibly
+  /// through an obstacle, and the unpreconditioned back end planned again from the initial
+  /// fit (retries then counts both passes).
+  bool unpreconditioned_fallback = false;
   int dt_shrinks = 0;             ///< erratum 3 knot-spacing reductions
   double min_clearance = 0.0;     ///< over the post-check samples (m)
   double max_speed = 0.0;         ///< m/s
@@ -630,104 +634,136 @@ class Planner {
     std::string last_message;
     const double max_collision_weight = cost_params.weights.collision * kMaxCollisionWeightGrowth;
     const double max_dt = candidate.dt() * kMaxTimeStretch;
-    for (int attempt = 0; attempt <= params_.max_retries; ++attempt) {
-      r.retries = attempt;
-      t_stage = Clock::now();
-      counted.count = &queries.optimisation;
-      const bool optimised = optimise(counted, cost_params, candidate, r, deadline);
-      r.timings.optimization_ms += ms_since(t_stage);
-      if (deadline.expired()) return stopped("the optimisation");
-      // The planner's own check_params refuses invalid solver parameters, so the solver's
-      // invalid_parameters here is a failed allocation of its buffers (Lbfgs catches it).
-      if (!optimised && r.solver_status == LbfgsStatus::invalid_parameters)
+    // Two passes with the preconditioned back end: when its retries end unsafe_after_retries
+    // with the curve possibly through an obstacle (certified clearance < 0), the
+    // unpreconditioned back end plans again from the initial fit with the first weights
+    // (PlanResult::unpreconditioned_fallback). The long steps of the first pass can leave the
+    // curve in a trunk that no raised weight pulls it out of, where the unpreconditioned back
+    // end, stopping nearer the initial fit, flies round it (docs/planner.md, "Preconditioned
+    // back end"). A graze (0 <= certified clearance < radius) is not retried: on the planner
+    // benchmark's problems the second pass never saved one.
+    const int passes = params_.precondition_back_end ? 2 : 1;
+    if (passes == 2) {
+      resize_buffer(fallback_points_, 3, candidate.num_control_points());
+      if (fallback_points_.cols() != candidate.num_control_points())
         return finish(Status::invalid_parameters, kAllocationFailed);
-      if (!optimised)
-        return finish(Status::optimization_failed,
-                      std::string("L-BFGS gave no usable result: ") + to_string(r.solver_status));
-      t_stage = Clock::now();
-      counted.count = &queries.post_check;
-      const TrajectoryCheck check = post_check(counted, candidate, start, start_time, deadline);
-      r.timings.check_ms += ms_since(t_stage);
-      if (check.deadline_expired) return stopped("the post-check");
-      r.min_clearance = check.min_clearance;
-      r.max_speed = check.max_speed;
-      r.max_acceleration = check.max_acceleration;
-      r.max_speed_limit_ratio = check.max_speed_limit_ratio;
-      if (check.non_finite)
-        return finish(Status::field_non_finite,
-                      "the distance field returned NaN or inf along the trajectory");
-      if (check.sample_limit_exceeded || check.invalid_input)
-        return finish(Status::invalid_parameters,
-                      "the post-check cannot sample the trajectory: raise check_step (" +
-                          fmt(params_.check_step) + " s) so that duration / check_step <= 1e7");
-      if (check.collision_free && check.within_limits && check.within_speed_limit) {
-        r.trajectory = std::move(candidate);
-        // The breakdown is a report, not part of the verdict: under the same deadline (polled
-        // per query), so a long trajectory cannot overrun the budget here; if it expires, the
-        // breakdown reads NaN and the checked trajectory is still returned.
-        counted.count = &queries.final_cost;
-        const detail::LocalFrameField<decltype(counted)> polled{counted, Eigen::Vector3d::Zero(),
-                                                                &deadline};
-        TotalCost<double>(cost_params)
-            .evaluate(polled, r.trajectory.control_points(), r.trajectory.dt(), work_gradient_,
-                      &r.cost);
-        return finish(Status::success, "ok");
+      fallback_points_ = candidate.control_points();
+    }
+    const double initial_dt = candidate.dt();
+    int optimisations = 0;  // over both passes
+    // m, of the last failed post-check: < 0 where the curve may pass through an obstacle
+    double last_certified_clearance = std::numeric_limits<double>::infinity();
+    for (int pass = 0; pass < passes; ++pass) {
+      precondition_pass_ = params_.precondition_back_end && pass == 0;
+      if (pass == 1) {
+        if (last_failure != Status::unsafe_after_retries || !(last_certified_clearance < 0.0))
+          break;
+        r.unpreconditioned_fallback = true;
+        candidate = UniformBSpline<double, 3>(fallback_points_, initial_dt);
+        cost_params = cost_params_from(params_);
+        cost_params.start_time = start_time;
+        curve_.clear();
       }
-      if (!check.collision_free) {
-        // A sampled point inside the drone radius is a collision and is named so; when only
-        // the certification margin fails and the limits fail too, the limits are named (at
-        // absurd speeds the margin, (h/2)|v|, is what fails).
-        last_failure = (check.within_limits || check.min_clearance < params_.drone_radius)
-                           ? Status::unsafe_after_retries
-                           : Status::infeasible_limits;
-        last_message = "clearance " + fmt(check.min_clearance) +
-                       " m (certified between samples: below the drone radius " +
-                       fmt(params_.drone_radius) + " m), max |v| " + fmt(check.max_speed) +
-                       " m/s, max |a| " + fmt(check.max_acceleration) + " m/s^2 after " +
-                       std::to_string(attempt + 1) + " optimisation(s)";
-        // Where the check cannot certify the curve outside the obstacle (certified clearance
-        // < 0: it may pass through it), the preconditioned back end's retries also read J_c at
-        // that point of the curve (cost/curve_collision_cost.hpp): its long steps can carry the
-        // spline through a trunk between control points that J_c, read at the control points,
-        // sees as clear or nearly so, and the raised weight below then acts on nothing. A graze
-        // (0 <= clearance < radius) is left to the raised weight, and so is the
-        // unpreconditioned back end, where the samples traded exact successes for limit
-        // failures (docs/performance.md, issue 16, session 8).
-        if (params_.precondition_back_end && check.certified_clearance < 0.0)
-          curve_.add(check.worst_time, candidate.dt(), candidate.num_control_points());
-        if (cost_params.weights.collision >= max_collision_weight) {
-          last_message += "; the collision weight reached its ceiling (" +
-                          fmt_g(kMaxCollisionWeightGrowth) + " x weights.collision)";
-          break;
+      for (int attempt = 0; attempt <= params_.max_retries; ++attempt) {
+        r.retries = optimisations++;
+        t_stage = Clock::now();
+        counted.count = &queries.optimisation;
+        const bool optimised = optimise(counted, cost_params, candidate, r, deadline);
+        r.timings.optimization_ms += ms_since(t_stage);
+        if (deadline.expired()) return stopped("the optimisation");
+        // The planner's own check_params refuses invalid solver parameters, so the solver's
+        // invalid_parameters here is a failed allocation of its buffers (Lbfgs catches it).
+        if (!optimised && r.solver_status == LbfgsStatus::invalid_parameters)
+          return finish(Status::invalid_parameters, kAllocationFailed);
+        if (!optimised)
+          return finish(Status::optimization_failed,
+                        std::string("L-BFGS gave no usable result: ") + to_string(r.solver_status));
+        t_stage = Clock::now();
+        counted.count = &queries.post_check;
+        const TrajectoryCheck check = post_check(counted, candidate, start, start_time, deadline);
+        r.timings.check_ms += ms_since(t_stage);
+        if (check.deadline_expired) return stopped("the post-check");
+        r.min_clearance = check.min_clearance;
+        r.max_speed = check.max_speed;
+        r.max_acceleration = check.max_acceleration;
+        r.max_speed_limit_ratio = check.max_speed_limit_ratio;
+        if (check.non_finite)
+          return finish(Status::field_non_finite,
+                        "the distance field returned NaN or inf along the trajectory");
+        if (check.sample_limit_exceeded || check.invalid_input)
+          return finish(Status::invalid_parameters,
+                        "the post-check cannot sample the trajectory: raise check_step (" +
+                            fmt(params_.check_step) + " s) so that duration / check_step <= 1e7");
+        if (check.collision_free && check.within_limits && check.within_speed_limit) {
+          r.trajectory = std::move(candidate);
+          // The breakdown is a report, not part of the verdict: under the same deadline (polled
+          // per query), so a long trajectory cannot overrun the budget here; if it expires, the
+          // breakdown reads NaN and the checked trajectory is still returned.
+          counted.count = &queries.final_cost;
+          const detail::LocalFrameField<decltype(counted)> polled{counted, Eigen::Vector3d::Zero(),
+                                                                  &deadline};
+          TotalCost<double>(cost_params)
+              .evaluate(polled, r.trajectory.control_points(), r.trajectory.dt(), work_gradient_,
+                        &r.cost);
+          return finish(Status::success, "ok");
         }
-        cost_params.weights.collision = std::min(
-            cost_params.weights.collision * params_.collision_weight_raise, max_collision_weight);
-      } else {
-        last_failure =
-            check.within_limits ? Status::speed_limit_exceeded : Status::infeasible_limits;
-        last_message = check.within_limits
-                           ? "max |v| / v_limit(d) " + fmt(check.max_speed_limit_ratio) +
-                                 " exceeds 1 + limit_tolerance after " +
-                                 std::to_string(attempt + 1) + " optimisation(s)"
-                           : "max |v| " + fmt(check.max_speed) + " m/s, max |a| " +
-                                 fmt(check.max_acceleration) + " m/s^2 exceed the limits after " +
-                                 std::to_string(attempt + 1) + " optimisation(s)";
-        // Time re-allocation: keep the geometry, slow it down. The knot points of the
-        // candidate become the fit targets at the stretched dt; the start state stays exact.
-        const double stretched = candidate.dt() * params_.time_stretch;
-        if (!(stretched <= max_dt)) {
-          last_message +=
-              "; dt reached its ceiling (" + fmt_g(kMaxTimeStretch) + " x the initial dt)";
-          break;
+        if (!check.collision_free) {
+          // A sampled point inside the drone radius is a collision and is named so; when only
+          // the certification margin fails and the limits fail too, the limits are named (at
+          // absurd speeds the margin, (h/2)|v|, is what fails).
+          last_failure = (check.within_limits || check.min_clearance < params_.drone_radius)
+                             ? Status::unsafe_after_retries
+                             : Status::infeasible_limits;
+          last_message = "clearance " + fmt(check.min_clearance) +
+                         " m (certified between samples: below the drone radius " +
+                         fmt(params_.drone_radius) + " m), max |v| " + fmt(check.max_speed) +
+                         " m/s, max |a| " + fmt(check.max_acceleration) + " m/s^2 after " +
+                         std::to_string(optimisations) + " optimisation(s)";
+          // Where the check cannot certify the curve outside the obstacle (certified clearance
+          // < 0: it may pass through it), the preconditioned back end's retries also read J_c at
+          // that point of the curve (cost/curve_collision_cost.hpp): its long steps can carry the
+          // spline through a trunk between control points that J_c, read at the control points,
+          // sees as clear or nearly so, and the raised weight below then acts on nothing. A graze
+          // (0 <= clearance < radius) is left to the raised weight, and so is the
+          // unpreconditioned back end, where the samples traded exact successes for limit
+          // failures (docs/performance.md, issue 16, session 8).
+          last_certified_clearance = check.certified_clearance;
+          if (precondition_pass_ && check.certified_clearance < 0.0)
+            curve_.add(check.worst_time, candidate.dt(), candidate.num_control_points());
+          if (cost_params.weights.collision >= max_collision_weight) {
+            last_message += "; the collision weight reached its ceiling (" +
+                            fmt_g(kMaxCollisionWeightGrowth) + " x weights.collision)";
+            break;
+          }
+          cost_params.weights.collision = std::min(
+              cost_params.weights.collision * params_.collision_weight_raise, max_collision_weight);
+        } else {
+          last_failure =
+              check.within_limits ? Status::speed_limit_exceeded : Status::infeasible_limits;
+          last_message = check.within_limits
+                             ? "max |v| / v_limit(d) " + fmt(check.max_speed_limit_ratio) +
+                                   " exceeds 1 + limit_tolerance after " +
+                                   std::to_string(optimisations) + " optimisation(s)"
+                             : "max |v| " + fmt(check.max_speed) + " m/s, max |a| " +
+                                   fmt(check.max_acceleration) + " m/s^2 exceed the limits after " +
+                                   std::to_string(optimisations) + " optimisation(s)";
+          // Time re-allocation: keep the geometry, slow it down. The knot points of the
+          // candidate become the fit targets at the stretched dt; the start state stays exact.
+          const double stretched = candidate.dt() * params_.time_stretch;
+          if (!(stretched <= max_dt)) {
+            last_message +=
+                "; dt reached its ceiling (" + fmt_g(kMaxTimeStretch) + " x the initial dt)";
+            break;
+          }
+          std::vector<Eigen::Vector3d>& targets = stretch_targets_;
+          targets.clear();
+          for (Eigen::Index i = 1; i <= candidate.num_control_points() - 2; ++i)
+            targets.push_back(candidate.knot_position(i));
+          FitResult<double> refit = fit_bspline(targets, start, stretched, end);
+          if (refit.status != Status::success)
+            return finish(refit.status, "time re-allocation refit failed");
+          candidate = std::move(refit.spline);
         }
-        std::vector<Eigen::Vector3d>& targets = stretch_targets_;
-        targets.clear();
-        for (Eigen::Index i = 1; i <= candidate.num_control_points() - 2; ++i)
-          targets.push_back(candidate.knot_position(i));
-        FitResult<double> refit = fit_bspline(targets, start, stretched, end);
-        if (refit.status != Status::success)
-          return finish(refit.status, "time re-allocation refit failed");
-        candidate = std::move(refit.spline);
       }
     }
     return finish(last_failure, last_message);
@@ -864,7 +900,7 @@ class Planner {
     // precondition_back_end: J_s's Hessian as the preconditioner (cost/jerk_preconditioner.hpp),
     // the solver works on y = L^T x. Otherwise (or w_s = mu = 0) on the free control points.
     const bool precondition =
-        params_.precondition_back_end &&
+        precondition_pass_ &&
         precond_.factor(first, free_count, n, cost_params.weights.smoothness, kPreconditionerShift);
     auto objective = [&](const Eigen::VectorXd& y, Eigen::VectorXd& grad) -> double {
       if (precondition) {
@@ -968,6 +1004,8 @@ class Planner {
   Eigen::Vector3d memory_origin_ = Eigen::Vector3d::Zero();  // m, its frame's origin
   Eigen::VectorXd x_, precond_y_;
   JerkPreconditioner precond_;
+  bool precondition_pass_ = false;    // optimise() on y = L^T x (the first pass of plan())
+  Eigen::Matrix3Xd fallback_points_;  // the initial fit's control points, for the second pass
   std::vector<Eigen::Vector3d> stretch_targets_;
 };
 
