@@ -195,15 +195,21 @@ template <typename Params>
 struct has_precondition<Params, std::void_t<decltype(std::declval<Params>().precondition_back_end)>>
     : std::true_type {};
 
-// PlannerParams::precondition_back_end = on where the commit has it (older commits ignore it).
+template <typename Params, typename = void>
+struct has_precondition_retries : std::false_type {};
 template <typename Params>
-void set_precondition(Params& p, bool on) {
-  if constexpr (has_precondition<Params>::value) {
-    p.precondition_back_end = on;
-  } else {
-    (void)p;
-    (void)on;
-  }
+struct has_precondition_retries<Params,
+                                std::void_t<decltype(std::declval<Params>().precondition_retries)>>
+    : std::true_type {};
+
+// mode 1: PlannerParams::precondition_back_end, mode 2: precondition_retries, where the commit
+// has them (older commits ignore them and plan with their default).
+template <typename Params>
+void set_precondition(Params& p, long mode) {
+  if constexpr (has_precondition<Params>::value) p.precondition_back_end = mode == 1;
+  if constexpr (has_precondition_retries<Params>::value) p.precondition_retries = mode == 2;
+  (void)p;
+  (void)mode;
 }
 
 double percentile(std::vector<double> values, double q) {
@@ -211,12 +217,13 @@ double percentile(std::vector<double> values, double q) {
   return values[std::min(values.size() - 1, static_cast<std::size_t>(q * values.size()))];
 }
 
-// Args: trees per hectare, precondition_back_end. One pass over the 200 problems counts the queries
+// Args: trees per hectare, back end (0 the default, 1 precondition_back_end, 2
+// precondition_retries). One pass over the 200 problems counts the queries
 // (deterministic) and checks every success; the timed iterations then cycle through the problems.
 void BM_PlanBruteForce(benchmark::State& state) {
   const auto problems = make_brute_force_problems(static_cast<double>(state.range(0)));
   understory::PlannerParams params;
-  set_precondition(params, state.range(1) != 0);
+  set_precondition(params, state.range(1));
   understory::Planner planner(params);
   std::vector<double> queries, evaluations;
   double retries = 0, length = 0, jerk = 0;
@@ -263,7 +270,7 @@ void BM_PlanBruteForce(benchmark::State& state) {
     for (int s = 0; s < 7; ++s) state.counters[names[s]] = stage[s] / n;
   }
 }
-// 200 problems, each timed twice. Second argument: PlannerParams::precondition_back_end.
+// 200 problems, each timed twice. Second argument: the back end (set_precondition).
 BENCHMARK(BM_PlanBruteForce)
     ->Args({600, 0})
     ->Args({1000, 0})
@@ -271,6 +278,9 @@ BENCHMARK(BM_PlanBruteForce)
     ->Args({600, 1})
     ->Args({1000, 1})
     ->Args({1400, 1})
+    ->Args({600, 2})
+    ->Args({1000, 2})
+    ->Args({1400, 2})
     ->Iterations(400)
     ->Unit(benchmark::kMillisecond);
 

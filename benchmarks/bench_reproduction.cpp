@@ -5,7 +5,8 @@
 //                      [--lambda-a W1,W2,...] [--variants full,...] [--shard K/N]
 //                      [--first-seed S] [--profile V_NEAR,D_NEAR] [--speed-margin M]
 //                      [--timing on|off] [--stop-margin M]
-//                      [--map perfect,occupancy] [--precondition on|off] [--plateau-delta D]
+//                      [--map perfect,occupancy] [--precondition on|off|retries] [--plateau-delta
+//                      D]
 //                      [--ground-margin M]
 //   bench_reproduction --merge A.csv B.csv ... [--csv FILE] [--md FILE]
 //
@@ -26,7 +27,8 @@
 // --profile V_NEAR,D_NEAR and --speed-margin M override SpeedLimitParams' v_near, d_near
 // ("bounded-profile") and speed_margin (both bounded variants).
 // --stop-margin M (m): StopParams::preferred_margin of every flight's stops (default 0: off).
-// --precondition on|off sets PlannerParams::precondition_back_end of every variant, and
+// --precondition on|off sets PlannerParams::precondition_back_end of every variant (retries:
+// off, with PlannerParams::precondition_retries), and
 // --plateau-delta D its solver's plateau test (LbfgsParameters::delta), both to compare back
 // ends on the same flights (default: the planner's).
 // --ground-margin M (m): FlightParams::ground_margin_m of the dense and sparse cells (default:
@@ -87,7 +89,8 @@ double g_profile_v_near = -1, g_profile_d_near = -1, g_speed_margin = -1;
 double g_field_error = -1;
 /// --stop-margin M (m): StopParams::preferred_margin of every flight's stops (0: the default).
 double g_stop_margin = 0;
-/// --precondition on|off (-1: the planner's default) and --plateau-delta D (negative: default).
+/// --precondition on|off|retries (1, 0, 2; -1: the planner's default) and --plateau-delta D
+/// (negative: default).
 int g_precondition = -1;
 double g_plateau_delta = -1;
 /// --ground-margin M (NaN: FlightParams' default).
@@ -110,7 +113,10 @@ understory::PlannerParams planner_of(const Variant& variant, double s_max) {
         g_field_error >= 0 ? g_field_error : understory::sim_map_field_error(p.resolution);
   p.s_max = s_max;
   p.v_max = s_max;
-  if (g_precondition >= 0) p.precondition_back_end = g_precondition == 1;
+  if (g_precondition >= 0) {
+    p.precondition_back_end = g_precondition == 1;
+    p.precondition_retries = g_precondition == 2;
+  }
   if (g_plateau_delta >= 0) p.solver.delta = g_plateau_delta;
   // fly()'s budget (60 s of wall clock), not PlannerParams' 0.05 s: with the latter a plan
   // that a loaded machine slows past 50 ms ends deadline_exceeded (a late cycle), and the
@@ -516,11 +522,16 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i - 1], "--plateau-delta"))
       g_plateau_delta = std::atof(argv[i]);
     else if (!std::strcmp(argv[i - 1], "--precondition")) {
-      if (std::strcmp(argv[i], "on") && std::strcmp(argv[i], "off")) {
-        std::fprintf(stderr, "--precondition: on or off\n");
+      if (!std::strcmp(argv[i], "on")) {
+        g_precondition = 1;
+      } else if (!std::strcmp(argv[i], "off")) {
+        g_precondition = 0;
+      } else if (!std::strcmp(argv[i], "retries")) {
+        g_precondition = 2;
+      } else {
+        std::fprintf(stderr, "--precondition: on, off or retries\n");
         return 2;
       }
-      g_precondition = std::strcmp(argv[i], "on") == 0 ? 1 : 0;
     } else if (!std::strcmp(argv[i - 1], "--profile")) {
       if (std::sscanf(argv[i], "%lf,%lf", &g_profile_v_near, &g_profile_d_near) != 2) {
         std::fprintf(stderr, "--profile: v_near,d_near (m/s, m)\n");

@@ -104,6 +104,47 @@ TEST_CASE("precondition_back_end plans the row of trunks in few evaluations", "[
   CHECK(far.solver_evaluations < 250);
 }
 
+TEST_CASE(
+    "precondition_retries: the first optimisation unpreconditioned, the retries preconditioned",
+    "[planner]") {
+  // Issue 16: a plan that passes its first post-check is the unpreconditioned back end's, bit
+  // for bit; a plan that needs a retry (the row of trunks: 439 evaluations, two
+  // optimisations) spends far fewer on it.
+  const understory::CylinderForest<double> forest(row_of_trunks());
+  std::vector<Trunk<double>> beside = row_of_trunks();
+  for (Trunk<double>& t : beside) t.center.y() += 3.0;
+  const understory::CylinderForest<double> clear(beside);
+  State<double> start;
+  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
+  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  understory::PlannerParams params;
+  Planner plain(params);
+  params.precondition_retries = true;
+  Planner retried(params);
+  const Eigen::Vector3d goal(9.0, 0.2, 1.2);
+  const PlanResult a = plain.plan(forest, start, goal), b = retried.plan(forest, start, goal);
+  INFO(a.message << ", " << b.message << ": " << a.solver_evaluations << " / "
+                 << b.solver_evaluations << " evaluations, " << a.retries << " / " << b.retries
+                 << " retries");
+  REQUIRE(a);
+  REQUIRE(b);
+  REQUIRE(a.retries >= 1);
+  // The first optimisation alone (no retry allowed): the same in both.
+  understory::PlannerParams once = params;
+  once.precondition_retries = false;
+  once.max_retries = 0;
+  const int first = Planner(once).plan(forest, start, goal).solver_evaluations;
+  INFO("first optimisation " << first << " evaluations");
+  CHECK(b.solver_evaluations - first < (a.solver_evaluations - first) / 2);
+  const PlanResult c = plain.plan(clear, start, goal), d = retried.plan(clear, start, goal);
+  REQUIRE(c);
+  REQUIRE(d);
+  REQUIRE(c.retries == 0);
+  CHECK(d.retries == 0);
+  CHECK(d.solver_evaluations == c.solver_evaluations);
+  CHECK(d.trajectory.control_points() == c.trajectory.control_points());
+}
+
 TEST_CASE("astar_line_of_sight: a straight clear local problem needs no A* search and no pruning",
           "[planner]") {
   // Issue 16: with PlannerParams::astar_line_of_sight the A* first tests the segment

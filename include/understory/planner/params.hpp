@@ -109,6 +109,12 @@ struct PlannerParams {
   /// better; with the ground mapped one of them stops after 1.5 m (docs/planner.md,
   /// "Preconditioned back end").
   bool precondition_back_end = false;
+  /// The back end's first optimisation unpreconditioned, its post-check retries (the
+  /// optimisations after the first) preconditioned as with precondition_back_end, with the
+  /// same second pass (PlanResult::unpreconditioned_fallback). A plan that passes its first
+  /// post-check is the unpreconditioned back end's, bit for bit; only plans that need a retry
+  /// change (docs/planner.md, "Preconditioned retries"). No effect with precondition_back_end.
+  bool precondition_retries = false;
   SpeedPolicy speed_policy = SpeedPolicy::paper;  ///< see SpeedPolicy
   /// v_limit(d) of the clearance_bounded policy (cost/speed_limit.hpp); unused by `paper`.
   /// The planner completes it with s_max, speed_distance, drone_radius and a_max.

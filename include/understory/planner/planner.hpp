@@ -642,7 +642,13 @@ class Planner {
     // end, stopping nearer the initial fit, flies round it (docs/planner.md, "Preconditioned
     // back end"). A graze (0 <= certified clearance < radius) is not retried: on the planner
     // benchmark's problems the second pass never saved one.
-    const int passes = params_.precondition_back_end ? 2 : 1;
+    // precondition_retries: only the optimisations after the first, in the first pass.
+    const bool any_preconditioned = params_.precondition_back_end || params_.precondition_retries;
+    auto preconditioned = [&](int pass, int attempt) {
+      return pass == 0 &&
+             (params_.precondition_back_end || (params_.precondition_retries && attempt > 0));
+    };
+    const int passes = any_preconditioned ? 2 : 1;
     if (passes == 2) {
       resize_buffer(fallback_points_, 3, candidate.num_control_points());
       if (fallback_points_.cols() != candidate.num_control_points())
@@ -654,7 +660,6 @@ class Planner {
     // m, of the last failed post-check: < 0 where the curve may pass through an obstacle
     double last_certified_clearance = std::numeric_limits<double>::infinity();
     for (int pass = 0; pass < passes; ++pass) {
-      precondition_pass_ = params_.precondition_back_end && pass == 0;
       if (pass == 1) {
         if (last_failure != Status::unsafe_after_retries || !(last_certified_clearance < 0.0))
           break;
@@ -666,6 +671,7 @@ class Planner {
       }
       for (int attempt = 0; attempt <= params_.max_retries; ++attempt) {
         r.retries = optimisations++;
+        precondition_pass_ = preconditioned(pass, attempt);
         t_stage = Clock::now();
         counted.count = &queries.optimisation;
         const bool optimised = optimise(counted, cost_params, candidate, r, deadline);
@@ -1004,7 +1010,7 @@ class Planner {
   Eigen::Vector3d memory_origin_ = Eigen::Vector3d::Zero();  // m, its frame's origin
   Eigen::VectorXd x_, precond_y_;
   JerkPreconditioner precond_;
-  bool precondition_pass_ = false;    // optimise() on y = L^T x (the first pass of plan())
+  bool precondition_pass_ = false;    // the next optimise() works on y = L^T x
   Eigen::Matrix3Xd fallback_points_;  // the initial fit's control points, for the second pass
   std::vector<Eigen::Vector3d> stretch_targets_;
 };
