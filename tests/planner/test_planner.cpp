@@ -323,6 +323,15 @@ understory::VoxelEsdf<double> map_from_runs(const Eigen::Vector3d& origin, int h
   map.update();
   return map;
 }
+
+// Least d of `map` along `trajectory`, sampled every 2 ms (m).
+double sampled_clearance(const understory::VoxelEsdf<double>& map,
+                         const understory::UniformBSpline<double, 3>& trajectory) {
+  double clearance = std::numeric_limits<double>::infinity();
+  for (double t = 0.0; t <= trajectory.duration(); t += 0.002)
+    clearance = std::min(clearance, map(trajectory.position(t), nullptr));
+  return clearance;
+}
 }  // namespace
 
 TEST_CASE("a preconditioned plan that crossed a trunk between control points now flies around it",
@@ -348,10 +357,7 @@ TEST_CASE("a preconditioned plan that crossed a trunk between control points now
   REQUIRE(r);
   CHECK(r.retries >= 1);  // the first candidate crosses the trunk
   require_continuous_with_start(r, start);
-  double clearance = std::numeric_limits<double>::infinity();
-  for (double t = 0.0; t <= r.trajectory.duration(); t += 0.002)
-    clearance = std::min(clearance, map(r.trajectory.position(t), nullptr));
-  CHECK(clearance >= params.drone_radius);
+  CHECK(sampled_clearance(map, r.trajectory) >= params.drone_radius);
 }
 
 namespace {
@@ -397,10 +403,7 @@ TEST_CASE("a preconditioned plan left inside a trunk is planned again without th
   REQUIRE(r);
   CHECK(r.unpreconditioned_fallback);
   require_continuous_with_start(r, start);
-  double clearance = std::numeric_limits<double>::infinity();
-  for (double t = 0.0; t <= r.trajectory.duration(); t += 0.002)
-    clearance = std::min(clearance, map(r.trajectory.position(t), nullptr));
-  CHECK(clearance >= params.drone_radius);
+  CHECK(sampled_clearance(map, r.trajectory) >= params.drone_radius);
   // The unpreconditioned back end alone: the same plan as the second pass.
   params.precondition_back_end = false;
   const PlanResult plain = Planner(params).plan(map, start, Eigen::Vector3d(36.0, 1.0, 3.0));

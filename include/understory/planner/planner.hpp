@@ -190,9 +190,10 @@ struct PlanResult {
   /// evaluated (after the post-check had passed: the trajectory is still valid).
   CostBreakdown<double> cost{};
   int retries = 0;  ///< post-check retries used (optimisations - 1, both passes)
-  /// precondition_back_end: its retries ended unsafe_after_retries with the curve possibly
-  /// through an obstacle, and the unpreconditioned back end planned again from the initial
-  /// fit (retries then counts both passes).
+  /// precondition_back_end or precondition_retries: the preconditioned retries ended
+  /// unsafe_after_retries with the curve possibly through an obstacle, and the
+  /// unpreconditioned back end planned again from the initial fit (retries then counts both
+  /// passes).
   bool unpreconditioned_fallback = false;
   int dt_shrinks = 0;             ///< erratum 3 knot-spacing reductions
   double min_clearance = 0.0;     ///< over the post-check samples (m)
