@@ -13,6 +13,7 @@
 #include <cstddef>
 #include <limits>
 #include <random>
+#include <string>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -51,12 +52,31 @@ std::vector<Problem> make_problems(const understory::CylinderForest<double>& for
   return problems;
 }
 
+template <typename Params, typename = void>
+struct has_field_model : std::false_type {};
+template <typename Params>
+struct has_field_model<Params, std::void_t<decltype(std::declval<Params>().field_model_radius)>>
+    : std::true_type {};
+
+// PlannerParams::field_model_radius = 1 cm where the commit has it (on), else its default.
+template <typename Params>
+void set_field_model(Params& p, bool on) {
+  if constexpr (has_field_model<Params>::value) {
+    if (on) p.field_model_radius = 0.01;
+  }
+  (void)p;
+  (void)on;
+}
+
 template <typename Field>
 void run(benchmark::State& state, const Field& field, const std::vector<Problem>& problems) {
+  // Arg 0 More-Thuente, 1 Lewis-Overton, 2 More-Thuente with the field model (1 cm).
   understory::PlannerParams params;
-  params.solver.line_search = state.range(0) == 0 ? understory::LineSearch::more_thuente
-                                                  : understory::LineSearch::lewis_overton;
-  state.SetLabel(understory::to_string(params.solver.line_search));
+  params.solver.line_search = state.range(0) == 1 ? understory::LineSearch::lewis_overton
+                                                  : understory::LineSearch::more_thuente;
+  set_field_model(params, state.range(0) == 2);
+  state.SetLabel(std::string(understory::to_string(params.solver.line_search)) +
+                 (state.range(0) == 2 ? " + field model" : ""));
   understory::Planner planner(params);
   for (const auto& p : problems) planner.plan(field, p.start, p.goal);  // warm the buffers
   std::vector<double> totals;
@@ -102,7 +122,12 @@ void BM_PlanDenseAnalytic(benchmark::State& state) {
   static const auto problems = make_problems(forest, 100);
   run(state, forest, problems);
 }
-BENCHMARK(BM_PlanDenseAnalytic)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(3.0);
+BENCHMARK(BM_PlanDenseAnalytic)
+    ->Arg(0)
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(3.0);
 
 void BM_PlanDenseVoxelEsdf(benchmark::State& state) {
   static const understory::CylinderForest<double> forest(dense_trunks());
@@ -124,7 +149,12 @@ void BM_PlanDenseVoxelEsdf(benchmark::State& state) {
   }();
   run(state, esdf, problems);
 }
-BENCHMARK(BM_PlanDenseVoxelEsdf)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(3.0);
+BENCHMARK(BM_PlanDenseVoxelEsdf)
+    ->Arg(0)
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(3.0);
 
 // ---- issue 16: an expensive user functor ----
 
@@ -202,12 +232,14 @@ struct has_precondition_retries<Params,
                                 std::void_t<decltype(std::declval<Params>().precondition_retries)>>
     : std::true_type {};
 
-// mode 1: PlannerParams::precondition_back_end, mode 2: precondition_retries, where the commit
-// has them (older commits ignore them and plan with their default).
+// mode 1: PlannerParams::precondition_back_end, mode 2: precondition_retries, mode 3:
+// field_model_radius = 1 cm (the back end otherwise the default's), where the commit has them
+// (older commits ignore them and plan with their default).
 template <typename Params>
 void set_precondition(Params& p, long mode) {
   if constexpr (has_precondition<Params>::value) p.precondition_back_end = mode == 1;
   if constexpr (has_precondition_retries<Params>::value) p.precondition_retries = mode == 2;
+  set_field_model(p, mode == 3);
   (void)p;
   (void)mode;
 }
@@ -218,7 +250,7 @@ double percentile(std::vector<double> values, double q) {
 }
 
 // Args: trees per hectare, back end (0 the default, 1 precondition_back_end, 2
-// precondition_retries). One pass over the 200 problems counts the queries
+// precondition_retries, 3 the field model). One pass over the 200 problems counts the queries
 // (deterministic) and checks every success; the timed iterations then cycle through the problems.
 void BM_PlanBruteForce(benchmark::State& state) {
   const auto problems = make_brute_force_problems(static_cast<double>(state.range(0)));
@@ -281,6 +313,9 @@ BENCHMARK(BM_PlanBruteForce)
     ->Args({600, 2})
     ->Args({1000, 2})
     ->Args({1400, 2})
+    ->Args({600, 3})
+    ->Args({1000, 3})
+    ->Args({1400, 3})
     ->Iterations(400)
     ->Unit(benchmark::kMillisecond);
 

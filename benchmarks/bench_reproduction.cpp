@@ -7,7 +7,7 @@
 //                      [--timing on|off] [--stop-margin M]
 //                      [--map perfect,occupancy] [--precondition on|off|retries] [--plateau-delta
 //                      D]
-//                      [--ground-margin M] [--plan-radius R]
+//                      [--ground-margin M] [--plan-radius R] [--model-radius R]
 //   bench_reproduction --merge A.csv B.csv ... [--csv FILE] [--md FILE]
 //
 // --cells dense-2 (or sparse-3, mixed-2, ...) runs one modelled-tracking cell; --cells presets
@@ -33,6 +33,8 @@
 // ends on the same flights (default: the planner's).
 // --ground-margin M (m): FlightParams::ground_margin_m of the dense and sparse cells (default:
 // FlightParams' own; the world presets always map their ground).
+// --model-radius R (m): PlannerParams::field_model_radius of every variant (0: the back end
+// reads the field at every evaluation; default: the planner's).
 // --plan-radius R (m): PlannerParams::drone_radius of every variant, the clearance the planner
 // certifies (default 0.2 m); success is still judged at MetricsParams' 0.2 m, so R - 0.2 is a
 // margin for the tracking error.
@@ -100,6 +102,8 @@ double g_plateau_delta = -1;
 double g_ground_margin = std::nan("");
 /// --plan-radius R (NaN: PlannerParams' drone_radius).
 double g_plan_radius = std::nan("");
+/// --model-radius R (NaN: PlannerParams' field_model_radius).
+double g_model_radius = std::nan("");
 
 /// The planner of a variant at a cell's S_max: the survey preset, or the clearance-bounded
 /// profile at its defaults, or Table 1 with the paper's policy.
@@ -124,6 +128,7 @@ understory::PlannerParams planner_of(const Variant& variant, double s_max) {
   }
   if (g_plateau_delta >= 0) p.solver.delta = g_plateau_delta;
   if (!std::isnan(g_plan_radius)) p.drone_radius = g_plan_radius;
+  if (!std::isnan(g_model_radius)) p.field_model_radius = g_model_radius;
   // fly()'s budget (60 s of wall clock), not PlannerParams' 0.05 s: with the latter a plan
   // that a loaded machine slows past 50 ms ends deadline_exceeded (a late cycle), and the
   // flights depended on the host's load (FlightParams::planner).
@@ -525,6 +530,8 @@ int main(int argc, char** argv) {
       g_stop_margin = std::atof(argv[i]);
     else if (!std::strcmp(argv[i - 1], "--plan-radius"))
       g_plan_radius = std::atof(argv[i]);
+    else if (!std::strcmp(argv[i - 1], "--model-radius"))
+      g_model_radius = std::atof(argv[i]);
     else if (!std::strcmp(argv[i - 1], "--ground-margin"))
       g_ground_margin = std::atof(argv[i]);
     else if (!std::strcmp(argv[i - 1], "--plateau-delta"))

@@ -295,3 +295,166 @@ TEST_CASE("JerkPreconditioner: L L^T is J_s's Hessian plus mu I, and its solves 
   // Without a shift and without J_s there is nothing to factor.
   CHECK_FALSE(pre.factor(first, m, n, 0.0, 0.0));
 }
+
+TEST_CASE("DistanceMemory field model: within its Taylor bound of the field", "[cost]") {
+  // One trunk (no kink): d = rho - R with rho the distance to the axis, whose third
+  // directional derivative is at most 3 / rho^2, so the second-order model at x0 is within
+  // |e|^3 / (2 rho_min^2) of d at x0 + e, and its gradient within 3 |e|^2 / (2 rho_min^2),
+  // rho_min the least rho on the segment (>= rho(x0) - |e|).
+  PrimitiveField<double> field;
+  field.primitives.push_back({Eigen::Vector3d(2.0, 0.6, 0.0), 0.15, true});
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+  const double radius = 0.01;  // m, PlannerParams' default
+  DistanceMemory<double> memory;
+  memory.reset(1);
+  memory.model_radius = radius;
+  double worst_d = 0.0, worst_g = 0.0;  // error / bound
+  for (int k = 0; k < 2000; ++k) {
+    // x0 between 0.03 m and 1 m from the surface, e anywhere in the model's ball.
+    const double s = 0.03 + 0.97 * (0.5 + 0.5 * uniform(rng));
+    const double angle = 3.14159 * uniform(rng);
+    const Eigen::Vector3d x0 = Eigen::Vector3d(2.0, 0.6, 0.0) +
+                               (0.15 + s) * Eigen::Vector3d(std::cos(angle), std::sin(angle), 0.0) +
+                               Eigen::Vector3d(0.0, 0.0, 1.0 + uniform(rng));
+    Eigen::Vector3d e(uniform(rng), uniform(rng), uniform(rng));
+    e *= radius * std::abs(uniform(rng)) / e.norm();
+    Eigen::Vector3d g0, g;
+    Eigen::Matrix3d h0;
+    const double d0 = field(x0, &g0, &h0);
+    memory.record_point(0, x0, d0, g0, h0);
+    memory.commit();
+    REQUIRE(memory.models(memory.point_at, memory.point_d, 0, x0 + e));
+    Eigen::Vector3d g_model;
+    const double d_model = DistanceMemory<double>::model(
+        memory.point_at, memory.point_d, memory.point_g, memory.point_h, 0, x0 + e, g_model);
+    const double d = field(Eigen::Vector3d(x0 + e), &g);
+    const double rho_min = 0.15 + s - e.norm();
+    const double e3 = std::pow(e.norm(), 3), e2 = e.squaredNorm();
+    worst_d = std::max(worst_d, std::abs(d_model - d) / (e3 / (2 * rho_min * rho_min) + 1e-15));
+    worst_g = std::max(worst_g, (g_model - g).norm() / (3 * e2 / (2 * rho_min * rho_min) + 1e-14));
+  }
+  CHECK(worst_d <= 1.0);
+  CHECK(worst_g <= 1.0);
+  // Beyond the radius, or with the model off, no model.
+  memory.model_radius = radius;
+  CHECK_FALSE(memory.models(memory.point_at, memory.point_d, 0,
+                            memory.point_at.col(0) + Eigen::Vector3d(0.0, 0.0, 1.01 * radius)));
+  memory.model_radius = 0.0;
+  CHECK_FALSE(memory.models(memory.point_at, memory.point_d, 0, memory.point_at.col(0)));
+}
+
+namespace {
+
+// Control points between the trunks, every J_c, J_e and J_ea term active.
+ControlPoints<double, 3> between_the_trunks() {
+  ControlPoints<double, 3> q(3, 16);
+  for (int i = 0; i < 16; ++i) q.col(i) << 1.5 + 0.25 * i, 0.05 * (i % 3), 0.5;
+  return q;
+}
+
+}  // namespace
+
+TEST_CASE("DistanceMemory field model: queries wait for commit(), then the model serves them",
+          "[cost]") {
+  const PrimitiveField<double> field = trunks();
+  ControlPoints<double, 3> q = between_the_trunks();
+  CostParams<double> params;
+  params.fixed_end = 3;
+  const TotalCost<double> cost(params);
+  std::size_t calls = 0;
+  const Counted counted{&field, &calls};
+  DistanceMemory<double> memory;
+  memory.model_radius = 0.01;
+  ControlPoints<double, 3> g;
+  cost.evaluate(counted, q, 0.3, g, nullptr, &memory);
+  const std::size_t first = calls;
+  REQUIRE(first > 0);
+  // Nothing is remembered before commit(): the same evaluation queries the same again.
+  CHECK_FALSE(memory.knot_d.array().isFinite().any());
+  cost.evaluate(counted, q, 0.3, g, nullptr, &memory);
+  CHECK(calls == 2 * first);
+  memory.commit();
+  CHECK(memory.knot_d.array().isFinite().any());
+  // Moved by up to 5 mm (knots by as much at most), every active term reads the model.
+  std::mt19937_64 rng(18);
+  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+  ControlPoints<double, 3> moved = q;
+  for (int i = 3; i < 13; ++i)
+    moved.col(i) +=
+        0.005 / std::sqrt(3.0) * Eigen::Vector3d(uniform(rng), uniform(rng), uniform(rng));
+  understory::CostBreakdown<double> b_model, b_exact;
+  ControlPoints<double, 3> g_exact;
+  const double f_model = cost.evaluate(counted, moved, 0.3, g, &b_model, &memory);
+  CHECK(calls == 2 * first);
+  CHECK(memory.modelled_points > 0);
+  CHECK(memory.modelled_knots > 0);
+  const double f_exact = cost.evaluate(field, moved, 0.3, g_exact, &b_exact);
+  // A model, not the field: close (d within ~1e-7 m here), not equal.
+  CHECK(f_model != f_exact);
+  CHECK(std::abs(f_model - f_exact) <= 1e-5 * std::abs(f_exact));
+  CHECK((g - g_exact).norm() <= 1e-3 * g_exact.norm());
+}
+
+TEST_CASE("DistanceMemory field model: the modelled cost's gradient matches central differences",
+          "[cost][gradient]") {
+  // Between commits the model is one smooth function of q (the queries the line search relies
+  // on): its analytic gradient, term by term and summed, against central differences at
+  // random points inside the model's ball, where no evaluation queries the field.
+  const PrimitiveField<double> field = trunks();
+  const ControlPoints<double, 3> q = between_the_trunks();
+  std::mt19937_64 rng(19);
+  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+  struct Term {
+    const char* name;
+    double understory::CostWeights<double>::*weight;
+  };
+  const Term terms[] = {{"collision", &understory::CostWeights<double>::collision},
+                        {"speed", &understory::CostWeights<double>::speed},
+                        {"acceleration", &understory::CostWeights<double>::acceleration},
+                        {"sum", nullptr}};
+  for (const Term& term : terms) {
+    CostParams<double> params;
+    params.fixed_end = 3;
+    if (term.weight != nullptr) {
+      const double keep = params.weights.*term.weight;
+      params.weights = understory::CostWeights<double>{};
+      params.weights.smoothness = params.weights.collision = params.weights.feasibility = 0.0;
+      params.weights.speed = params.weights.acceleration = params.weights.speed_limit = 0.0;
+      params.weights.*term.weight = keep;
+    }
+    const TotalCost<double> cost(params);
+    for (int trial = 0; trial < 5; ++trial) {
+      std::size_t calls = 0;
+      const Counted counted{&field, &calls};
+      DistanceMemory<double> memory;
+      memory.model_radius = 0.01;
+      ControlPoints<double, 3> g;
+      cost.evaluate(counted, q, 0.3, g, nullptr, &memory);
+      memory.commit();
+      const std::size_t anchored = calls;
+      ControlPoints<double, 3> x = q;
+      for (int i = 3; i < 13; ++i)
+        x.col(i) +=
+            0.004 / std::sqrt(3.0) * Eigen::Vector3d(uniform(rng), uniform(rng), uniform(rng));
+      cost.evaluate(counted, x, 0.3, g, nullptr, &memory);
+      const double step = 1e-6;
+      ControlPoints<double, 3> fd = ControlPoints<double, 3>::Zero(3, x.cols()), unused;
+      for (int i = 3; i < 13; ++i) {
+        for (int c = 0; c < 3; ++c) {
+          ControlPoints<double, 3> plus = x, minus = x;
+          plus(c, i) += step;
+          minus(c, i) -= step;
+          fd(c, i) = (cost.evaluate(counted, plus, 0.3, unused, nullptr, &memory) -
+                      cost.evaluate(counted, minus, 0.3, unused, nullptr, &memory)) /
+                     (2 * step);
+        }
+      }
+      INFO(term.name << " trial " << trial);
+      CHECK(calls == anchored);  // every evaluation after the first read the model
+      const double scale = std::max(fd.norm(), 1e-6);
+      CHECK((g.middleCols(3, 10) - fd.middleCols(3, 10)).norm() <= 1e-6 * scale);
+      CHECK(fd.norm() > 0.0);
+    }
+  }
+}

@@ -1,6 +1,9 @@
 #include <catch2/catch.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <cstddef>
+#include <limits>
 #include <vector>
 
 #include "understory/field/cylinder_forest.hpp"
@@ -175,4 +178,58 @@ TEST_CASE("astar_line_of_sight: a straight clear local problem needs no A* searc
   REQUIRE(d);
   CHECK(d.astar_path.size() > 2);
   CHECK(d.field_queries.key_waypoints > 0);
+}
+
+TEST_CASE("field_model_radius: the back end reads the field model, the post-check the field",
+          "[planner]") {
+  // Issue 16: with the field model (the default 1 cm) an unpreconditioned optimisation, whose
+  // late iterations move the control points by far less than a centimetre, asks the field a
+  // fraction of what it asks without; the plan it returns is checked on the field itself.
+  const understory::CylinderForest<double> forest(row_of_trunks());
+  State<double> start;
+  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
+  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  const Eigen::Vector3d goal(30.0, 0.2, 1.2);
+  understory::PlannerParams model_params, exact_params;
+  model_params.field_model_radius = 0.01;
+  exact_params.field_model_radius = 0.0;
+  std::size_t calls = 0;
+  const PlanResult modelled =
+      Planner(model_params).plan(CountedForest{forest, &calls}, start, goal);
+  const PlanResult exact = Planner(exact_params).plan(forest, start, goal);
+  INFO(modelled.message << " / " << exact.message << ": optimisation queries "
+                        << modelled.field_queries.optimisation << " / "
+                        << exact.field_queries.optimisation << ", evaluations "
+                        << modelled.solver_evaluations << " / " << exact.solver_evaluations);
+  REQUIRE(modelled);
+  REQUIRE(exact);
+  CHECK(modelled.field_queries.total() == calls);
+  CHECK(2 * modelled.field_queries.optimisation < exact.field_queries.optimisation);
+  // The same post-check: the clearance sampled every 2 ms on the field itself.
+  const auto& s = modelled.trajectory;
+  double clearance = std::numeric_limits<double>::infinity();
+  for (double t = 0.0; t <= s.duration(); t += 0.002)
+    clearance = std::min(clearance, forest(s.position(t), nullptr));
+  CHECK(clearance >= understory::PlannerParams{}.drone_radius);
+  CHECK(modelled.min_clearance <= clearance + 1e-9);
+}
+
+TEST_CASE("field_model_radius: preconditioned passes ignore it", "[planner]") {
+  const understory::CylinderForest<double> forest(row_of_trunks());
+  State<double> start;
+  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
+  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  const Eigen::Vector3d goal(9.0, 0.2, 1.2);
+  // precondition_back_end: every pass preconditioned here, none reads the model.
+  understory::PlannerParams pre;
+  pre.precondition_back_end = true;
+  understory::PlannerParams pre_model = pre;
+  pre_model.field_model_radius = 0.01;
+  const PlanResult a = Planner(pre).plan(forest, start, goal);
+  const PlanResult b = Planner(pre_model).plan(forest, start, goal);
+  REQUIRE(a);
+  REQUIRE(b);
+  REQUIRE_FALSE(a.unpreconditioned_fallback);
+  CHECK(b.trajectory.control_points() == a.trajectory.control_points());
+  CHECK(b.field_queries.optimisation == a.field_queries.optimisation);
 }

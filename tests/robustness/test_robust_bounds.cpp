@@ -215,6 +215,7 @@ TEST_CASE("robust bounds: a stop inside one large cost evaluation comes within 1
   PlannerParams p;
   p.a_max = 0.01;
   p.time_budget = 60.0;
+  p.field_model_radius = 0.0;  // every evaluation reads the field at its thousands of points
   const State<double> start = at(Eigen::Vector3d(0, 0, 1));
   const Eigen::Vector3d goal(30, 0, 1);
   Planner planner(p);
@@ -328,7 +329,12 @@ TEST_CASE("robust bounds: parameters that drive work or memory have upper bounds
   rejected([](PlannerParams& p) { p.solver.max_iterations = INT_MAX; }, "solver.max_iterations");
   rejected([](PlannerParams& p) { p.solver.max_line_search_trials = INT_MAX; },
            "solver.max_line_search_trials");
+  rejected([](PlannerParams& p) { p.field_model_radius = -0.01; }, "field_model_radius");
+  rejected([](PlannerParams& p) { p.field_model_radius = 0.2; }, "field_model_radius");
   // A NaN names the parameter too (status non_finite_input, as for every other input).
+  PlannerParams nan_model;
+  nan_model.field_model_radius = std::numeric_limits<double>::quiet_NaN();
+  CHECK(why(nan_model).find("field_model_radius") != std::string::npos);
   PlannerParams nan;
   nan.time_budget = std::numeric_limits<double>::quiet_NaN();
   CHECK(why(nan).find("time_budget") != std::string::npos);

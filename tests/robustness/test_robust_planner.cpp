@@ -486,6 +486,21 @@ TEST_CASE("robust plan: the back end is translation invariant", "[robustness][pl
   CHECK(c0.solver_status == understory::LbfgsStatus::converged_gradient);
   CHECK(c1.solver_status == understory::LbfgsStatus::converged_gradient);
   CHECK(std::abs(c1.cost.total - c0.cost.total) <= 1e-6 * c0.cost.total);
+  // With the field model: f steps by the model's error where a trial point leaves a model's
+  // ball, more than a line search this near the optimum allows; the solver then finishes on
+  // the field itself and converges to the same J.
+  PlannerParams converged_model = converged;
+  converged_model.field_model_radius = 0.01;
+  Planner modelled(converged_model);
+  const PlanResult m0 = modelled.plan(near, s0, g0);
+  const PlanResult m1 = modelled.plan(far, s1, g1);
+  REQUIRE(m0.status == Status::success);
+  REQUIRE(m1.status == Status::success);
+  INFO("field model: J " << m0.cost.total << " at the origin, " << m1.cost.total << " at 1e6 m");
+  CHECK(m0.solver_status == understory::LbfgsStatus::converged_gradient);
+  CHECK(m1.solver_status == understory::LbfgsStatus::converged_gradient);
+  CHECK(std::abs(m0.cost.total - c0.cost.total) <= 1e-6 * c0.cost.total);
+  CHECK(std::abs(m1.cost.total - c0.cost.total) <= 1e-6 * c0.cost.total);
 
   Planner planner;
   const PlanResult r0 = planner.plan(near, s0, g0);

@@ -24,6 +24,13 @@
 namespace understory {
 
 namespace detail {
+/// True iff the field answers the Hessian itself (no finite differences) for the queries
+/// the cost makes: at a time for a time-aware field, in space for a static one.
+template <typename Field, typename Scalar>
+inline constexpr bool has_analytic_hessian_v =
+    is_time_aware_field_v<Field, Scalar> ? has_time_hessian_v<Field, Scalar>
+                                         : has_hessian_v<Field, Scalar>;
+
 /// d and grad d at p, and the Hessian H when d <= activation (the only knots where J_e
 /// needs it). A field with a Hessian overload is asked once for all three; otherwise H is
 /// the central-difference fallback of field_distance_hessian, only at active knots.

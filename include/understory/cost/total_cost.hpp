@@ -29,6 +29,30 @@
 // points, a retry's first evaluation at the previous optimum) takes the remembered d, grad d
 // and Hessian instead of a new query: the same inputs of the same (pure, const) field, so the
 // same value and gradient.
+//
+// Field model (issue 16, DistanceMemory::model_radius r > 0; off at 0): a point or knot that
+// the bound does not clear and that lies within r of its last query x0 reads the second-order
+// Taylor model there instead of the field,
+//   d(x) ~ d0 + g0 . e + e^T H0 e / 2,   grad d(x) ~ g0 + H0 e,   e = x - x0,
+// with g0, H0 the gradient and Hessian the query returned (H0 = 0 where the field gave none:
+// a control point of a field without a Hessian overload, or a knot beyond J_e's and J_l's
+// activation distances, where the terms read d alone). On a smooth patch the error is the
+// Taylor remainder: for a trunk (d = rho - R, rho the distance to its axis, whose third
+// directional derivative is at most 3 / rho^2) at most |e|^3 / (2 rho^2) in d and
+// 3 |e|^2 / (2 rho^2) in grad d, ~4e-6 m and ~1e-3 at |e| = 1 cm, rho = 0.35 m. Where the
+// nearest obstacle changes within r it can over-read d by up to 2 r (d is the minimum of the
+// obstacles' distances and 1-Lipschitz). The cost is then a model of J, not J, with the
+// model's value and gradient (consistent with each other); the post-check reads the field, so
+// nothing the planner returns rests on the model.
+//
+// One function per line search: with the model on, the queries of an evaluation are pending
+// until the caller commit()s them (the planner: at the solver's first evaluation and at each
+// new iterate, which is its last evaluation), and the model reads only committed queries.
+// Re-centring a model at a trial point would change f at the points already tried by the
+// model's error, which near the plateau exceeds the decrease a line search asks for (on
+// BM_PlanBruteForce at 1400 trees/ha, 30 of 200 optimisations ended in a failed line search
+// that way; none with the commit). At the iterate each re-queried column
+// has e = 0, so the commit leaves its value and gradient as the solver holds them.
 
 #include <algorithm>
 #include <cstddef>
@@ -63,17 +87,45 @@ struct DistanceMemory {
   std::size_t reused_points = 0, reused_knots = 0;  ///< of which exact reuses (same position)
   /// Of skipped_points, those proven clear by their knot's distance (header comment).
   std::size_t cross_points = 0;
+  /// m: a point or knot within this distance of its last query reads the field model there
+  /// (header comment) instead of the field; 0 (the default here): off. Needs lipschitz > 0.
+  Scalar model_radius = Scalar(0);
+  Eigen::Matrix<Scalar, 9, Eigen::Dynamic> point_h;  ///< Hessian at point_at (0: none read)
+  /// Of skipped_points and skipped_knots, those read from the field model.
+  std::size_t modelled_points = 0, modelled_knots = 0;
+  /// With the field model on, an evaluation's queries wait here until commit() makes them the
+  /// remembered ones (header comment, "One function per line search"); column i is waiting
+  /// iff pending_*_flag[i] != 0. Unused with model_radius = 0, where a query is remembered at
+  /// once.
+  ControlPoints<Scalar, 3> pending_point_at, pending_knot_at, pending_point_g, pending_knot_g;
+  Eigen::Matrix<Scalar, 1, Eigen::Dynamic> pending_point_d, pending_knot_d;
+  Eigen::Matrix<Scalar, 9, Eigen::Dynamic> pending_point_h, pending_knot_h;
+  Eigen::Matrix<Scalar, 1, Eigen::Dynamic> pending_point_flag, pending_knot_flag;
 
   /// Forgets every distance and sizes the memory for n control points (allocates only when
   /// n changes). A failed allocation (std::bad_alloc, propagated) leaves the memory empty
   /// and valid (resize_buffer), so the next reset() works.
   void reset(Eigen::Index n) {
     skipped_points = skipped_knots = reused_points = reused_knots = cross_points = 0;
+    modelled_points = modelled_knots = 0;
     resize_buffer(point_at, 3, n);
     resize_buffer(knot_at, 3, n);
     resize_buffer(point_g, 3, n);
     resize_buffer(knot_g, 3, n);
     resize_buffer(knot_h, 9, n);
+    resize_buffer(point_h, 9, n);
+    resize_buffer(pending_point_at, 3, n);
+    resize_buffer(pending_knot_at, 3, n);
+    resize_buffer(pending_point_g, 3, n);
+    resize_buffer(pending_knot_g, 3, n);
+    resize_buffer(pending_point_d, n);
+    resize_buffer(pending_knot_d, n);
+    resize_buffer(pending_point_h, 9, n);
+    resize_buffer(pending_knot_h, 9, n);
+    resize_buffer(pending_point_flag, n);
+    resize_buffer(pending_knot_flag, n);
+    pending_point_flag.setZero();
+    pending_knot_flag.setZero();
     resize_buffer(point_d, n);
     resize_buffer(knot_d, n);
     point_d.setConstant(-std::numeric_limits<Scalar>::infinity());
@@ -87,6 +139,80 @@ struct DistanceMemory {
                   const Vector3<Scalar>& x) const {
     return lipschitz > Scalar(0) && d[i] != -std::numeric_limits<Scalar>::infinity() &&
            at(0, i) == x.x() && at(1, i) == x.y() && at(2, i) == x.z();
+  }
+
+  bool deferred() const { return model_radius > Scalar(0); }
+
+  /// Remembers a query of column i: at once, or (field model on) pending until commit().
+  void record_point(Eigen::Index i, const Vector3<Scalar>& x, Scalar d, const Vector3<Scalar>& g,
+                    const Matrix3<Scalar>& h) {
+    record(deferred() ? pending_point_at : point_at, deferred() ? pending_point_d : point_d,
+           deferred() ? pending_point_g : point_g, deferred() ? pending_point_h : point_h, i, x, d,
+           g, h);
+    if (deferred()) pending_point_flag[i] = Scalar(1);
+  }
+  void record_knot(Eigen::Index i, const Vector3<Scalar>& x, Scalar d, const Vector3<Scalar>& g,
+                   const Matrix3<Scalar>& h) {
+    record(deferred() ? pending_knot_at : knot_at, deferred() ? pending_knot_d : knot_d,
+           deferred() ? pending_knot_g : knot_g, deferred() ? pending_knot_h : knot_h, i, x, d, g,
+           h);
+    if (deferred()) pending_knot_flag[i] = Scalar(1);
+  }
+
+  /// Makes the queries of the last evaluation the remembered ones. The solver calls it where
+  /// that evaluation's point is its new iterate: there each re-queried column's model equals
+  /// the field (e = 0), so the iterate's value and gradient stay what the solver holds.
+  void commit() {
+    for (Eigen::Index i = 0; i < pending_point_flag.size(); ++i) {
+      if (pending_point_flag[i] != Scalar(0))
+        record(point_at, point_d, point_g, point_h, i, pending_point_at.col(i), pending_point_d[i],
+               pending_point_g.col(i),
+               Eigen::Map<const Matrix3<Scalar>>(pending_point_h.col(i).data()));
+      if (pending_knot_flag[i] != Scalar(0))
+        record(knot_at, knot_d, knot_g, knot_h, i, pending_knot_at.col(i), pending_knot_d[i],
+               pending_knot_g.col(i),
+               Eigen::Map<const Matrix3<Scalar>>(pending_knot_h.col(i).data()));
+    }
+    discard_pending();
+  }
+  void discard_pending() {
+    pending_point_flag.setZero();
+    pending_knot_flag.setZero();
+  }
+
+  /// True iff column i of `at`/`d` holds a query within model_radius of x (never with
+  /// model_radius = 0 or lipschitz = 0).
+  bool models(const ControlPoints<Scalar, 3>& at, const Eigen::Matrix<Scalar, 1, Eigen::Dynamic>& d,
+              Eigen::Index i, const Vector3<Scalar>& x) const {
+    return model_radius > Scalar(0) && lipschitz > Scalar(0) &&
+           d[i] != -std::numeric_limits<Scalar>::infinity() &&
+           (x - at.col(i)).squaredNorm() <= model_radius * model_radius;
+  }
+
+  /// The field model at x from column i of at/d/g/h (header comment): returns d(x), sets
+  /// grad d(x) and, when given, the Hessian (H0).
+  static Scalar model(const ControlPoints<Scalar, 3>& at,
+                      const Eigen::Matrix<Scalar, 1, Eigen::Dynamic>& d,
+                      const ControlPoints<Scalar, 3>& g,
+                      const Eigen::Matrix<Scalar, 9, Eigen::Dynamic>& h, Eigen::Index i,
+                      const Vector3<Scalar>& x, Vector3<Scalar>& gradient,
+                      Matrix3<Scalar>* hessian = nullptr) {
+    const Eigen::Map<const Matrix3<Scalar>> h0(h.col(i).data());
+    const Vector3<Scalar> e = x - at.col(i);
+    const Vector3<Scalar> h0e = h0 * e;
+    gradient = g.col(i) + h0e;
+    if (hessian) *hessian = h0;
+    return d[i] + g.col(i).dot(e) + Scalar(0.5) * e.dot(h0e);
+  }
+
+  template <typename X, typename G, typename H>
+  static void record(ControlPoints<Scalar, 3>& at, Eigen::Matrix<Scalar, 1, Eigen::Dynamic>& d,
+                     ControlPoints<Scalar, 3>& g, Eigen::Matrix<Scalar, 9, Eigen::Dynamic>& h,
+                     Eigen::Index i, const X& x, Scalar d_x, const G& g_x, const H& h_x) {
+    at.col(i) = x;
+    d[i] = d_x;
+    g.col(i) = g_x;
+    Eigen::Map<Matrix3<Scalar>>(h.col(i).data()) = h_x;
   }
 
   /// True iff the remembered distance at column i of `at`/`d` proves d(x) > threshold: then
@@ -123,6 +249,8 @@ class TotalCost {
     UNDERSTORY_REQUIRE_ANY_DISTANCE_FIELD(Field, Scalar);
     const Eigen::Index n = q.cols();
     if (memory && memory->point_d.size() != n) memory->reset(n);
+    // The pending queries are those of this evaluation only (commit()).
+    if (memory && memory->deferred()) memory->discard_pending();
     resize_buffer(gradient, 3, n);
     gradient.setZero();
     const CostWeights<Scalar>& w = params_.weights;
@@ -166,17 +294,31 @@ class TotalCost {
           Scalar d;
           const bool reuse =
               memory && memory->same_point(memory->knot_at, memory->knot_d, i, knot.p);
+          const bool modelled =
+              !reuse && memory && memory->models(memory->knot_at, memory->knot_d, i, knot.p);
           if (reuse) {
             ++memory->skipped_knots;
             ++memory->reused_knots;
             d = memory->knot_d[i];
             g = memory->knot_g.col(i);
             h = Eigen::Map<const Matrix3<Scalar>>(memory->knot_h.col(i).data());
+          } else if (modelled) {
+            ++memory->skipped_knots;
+            ++memory->modelled_knots;
+            d = DistanceMemory<Scalar>::model(memory->knot_at, memory->knot_d, memory->knot_g,
+                                              memory->knot_h, i, knot.p, g, &h);
           } else {
             const Scalar t = detail::knot_field_time(params_, i, dt);
+            // A field without a Hessian overload gives none beyond the activation distance;
+            // the field model then reads H0 = 0, not the previous knot's.
+            h.setZero();
             d = detail::distance_with_hessian_at(field, knot.p, t, params_.speed_distance, g, h);
           }
-          knot_d_now = d;
+          // A modelled d is not a distance the field gave: J_c's cross bound below takes the
+          // Lipschitz bound from the knot's last query instead.
+          knot_d_now = modelled ? memory->knot_d[i] -
+                                      memory->lipschitz * (knot.p - memory->knot_at.col(i)).norm()
+                                : d;
           terms.speed += SpeedCost<Scalar>::knot_term(knot, params_, d, g, h, w.speed, adj);
           terms.acceleration +=
               AccelerationCost<Scalar>::knot_term(knot, params_, d, g, w.acceleration, adj);
@@ -184,12 +326,7 @@ class TotalCost {
           if (w.speed_limit != Scalar(0))
             terms.speed_limit +=
                 SpeedLimitCost<Scalar>::knot_term(knot, params_, d, g, w.speed_limit, adj);
-          if (memory && !reuse) {
-            memory->knot_at.col(i) = knot.p;
-            memory->knot_d[i] = d;
-            memory->knot_g.col(i) = g;
-            Eigen::Map<Matrix3<Scalar>>(memory->knot_h.col(i).data()) = h;
-          }
+          if (memory && !reuse && !modelled) memory->record_knot(i, knot.p, d, g, h);
         }
         if (memory &&
             memory->clears(memory->point_at, memory->point_d, i, q_i, params_.collision_distance)) {
@@ -206,16 +343,37 @@ class TotalCost {
           ++memory->reused_points;
           terms.collision += CollisionCost<Scalar>::point_term_from(
               memory->point_d[i], memory->point_g.col(i), i, params_, all, gradient, w.collision);
+        } else if (memory && memory->models(memory->point_at, memory->point_d, i, q_i)) {
+          ++memory->skipped_points;
+          ++memory->modelled_points;
+          Vector3<Scalar> g_point;
+          const Scalar d_point = DistanceMemory<Scalar>::model(
+              memory->point_at, memory->point_d, memory->point_g, memory->point_h, i, q_i, g_point);
+          terms.collision += CollisionCost<Scalar>::point_term_from(d_point, g_point, i, params_,
+                                                                    all, gradient, w.collision);
+        } else if (memory && memory->model_radius > Scalar(0)) {
+          // Queried for the model: with the Hessian where the field has an overload for it (the
+          // same one call), else the gradient alone and H0 = 0.
+          Scalar d_point;
+          Vector3<Scalar> g_point;
+          Matrix3<Scalar> h_point = Matrix3<Scalar>::Zero();
+          if constexpr (detail::has_analytic_hessian_v<Field, Scalar>) {
+            d_point = detail::distance_with_hessian_at(
+                field, q_i, detail::knot_field_time(params_, i, dt), params_.collision_distance,
+                g_point, h_point);
+            terms.collision += CollisionCost<Scalar>::point_term_from(d_point, g_point, i, params_,
+                                                                      all, gradient, w.collision);
+          } else {
+            terms.collision += CollisionCost<Scalar>::point_term(
+                field, q, i, dt, params_, all, gradient, w.collision, &d_point, &g_point);
+          }
+          memory->record_point(i, q_i, d_point, g_point, h_point);
         } else {
           Scalar d_point;
           Vector3<Scalar> g_point;
           terms.collision += CollisionCost<Scalar>::point_term(
               field, q, i, dt, params_, all, gradient, w.collision, &d_point, &g_point);
-          if (memory) {
-            memory->point_at.col(i) = q_i;
-            memory->point_d[i] = d_point;
-            memory->point_g.col(i) = g_point;
-          }
+          if (memory) memory->record_point(i, q_i, d_point, g_point, Matrix3<Scalar>::Zero());
         }
       }
       detail::scatter_knot(adj, i, scale, all, gradient);

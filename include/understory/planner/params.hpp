@@ -87,6 +87,18 @@ struct PlannerParams {
   /// every node, knot and sample. A field that breaks the bound (NaN or a jump in a patch) is
   /// not asked where the bound certifies clearance: use 0 for a field you cannot vouch for.
   double field_lipschitz = 1.0;
+  /// m, in [0, 0.1]: while a control point or knot lies within this distance of its last
+  /// query, the unpreconditioned back end reads its distance from the second-order Taylor
+  /// model of that query (d, grad d and the Hessian, where the field gives one) instead of the
+  /// field (cost/total_cost.hpp, "Field model"; docs/planner.md, "Field model"). The solver
+  /// then minimises a model of J (at 1 cm, within ~4e-6 m of the field's distance 0.2 m from a
+  /// 0.15 m trunk); the post-check still reads the field itself, so a success is verified
+  /// exactly as without it. At 1 cm, on BM_PlanBruteForce at 1000 trees/ha: field queries per
+  /// plan p50 / p99 812 / 7,306 -> 380 / 1,502, the same exact successes; the paper cells
+  /// 300/300 with the same lengths and smoothness (docs/performance.md, "Session 10"). 0: off,
+  /// every evaluation reads the field wherever the bound does not prove a term zero. Ignored
+  /// with field_lipschitz = 0 (a field not vouched for).
+  double field_model_radius = 0.01;
   /// A* line of sight (static fields): when the straight segment start -> local goal passes
   /// the key waypoints' sampled test (AStarParams::line_of_sight_step = resolution / 2), it is
   /// the front end's path, without a lattice search or pruning (docs/frontend.md, "Line of

@@ -318,6 +318,7 @@ class Planner {
                             {"limit_tolerance", p.limit_tolerance},
                             {"check_step", p.check_step},
                             {"field_lipschitz", p.field_lipschitz},
+                            {"field_model_radius", p.field_model_radius},
                             {"arrival_slack", p.arrival_slack},
                             {"time_budget", p.time_budget},
                             {"weights.smoothness", p.weights.smoothness},
@@ -357,6 +358,8 @@ class Planner {
     if (!(p.check_step >= 1e-6 && p.check_step <= 1)) return "check_step must be in [1e-6, 1] s";
     if (!(p.arrival_slack >= 0)) return "arrival_slack must be >= 0 s";
     if (!(p.field_lipschitz >= 0)) return "field_lipschitz must be >= 0 (0 turns the bound off)";
+    if (!(p.field_model_radius >= 0 && p.field_model_radius <= 0.1))
+      return "field_model_radius must be in [0, 0.1] m (0 turns the field model off)";
     if (!(p.time_budget > 0 && p.time_budget <= 3600)) return "time_budget must be in (0, 3600] s";
     if (p.astar_max_nodes == 0) return "astar_max_nodes must be > 0";
     if (const char* why = p.solver.invalid_reason()) return why;
@@ -882,6 +885,10 @@ class Planner {
     // one plan (moved into this optimisation's frame); a time-aware field's knot times change
     // with dt, so it starts afresh.
     memory_.lipschitz = params_.field_lipschitz;
+    // The field model serves unpreconditioned optimisations only: the preconditioned steps are
+    // long and its retries' collision handling (curve samples) was measured without it.
+    const double model_radius = precondition_pass_ ? 0.0 : params_.field_model_radius;
+    memory_.model_radius = model_radius;
     // The curve samples of this plan's failed post-checks (cost/curve_collision_cost.hpp):
     // their remembered distances follow the frame as the memory's do.
     if (is_time_aware_field_v<Field, double>) {
@@ -889,7 +896,11 @@ class Planner {
     } else if (memory_valid_) {
       curve_.shift_memory(memory_origin_ - origin);
     }
-    if (is_time_aware_field_v<Field, double> || !memory_valid_ || memory_.point_d.size() != n) {
+    // With the field model each optimisation starts afresh too: a model anchored in the
+    // previous one would make a retry depend on it (a static field then plans exactly as the
+    // same field behind a time-aware wrapper).
+    if (is_time_aware_field_v<Field, double> || model_radius > 0.0 || !memory_valid_ ||
+        memory_.point_d.size() != n) {
       memory_.reset(n);
     } else {
       const Eigen::Vector3d shift = memory_origin_ - origin;
@@ -909,6 +920,13 @@ class Planner {
     const bool precondition =
         precondition_pass_ &&
         precond_.factor(first, free_count, n, cost_params.weights.smoothness, kPreconditionerShift);
+    // The field model (field_model_radius) keeps the queries of an evaluation pending until
+    // the solver takes its point as the next iterate (or it is the first): within one line
+    // search the model is then one fixed function, as the search assumes (a model re-centred
+    // mid-search moves f by the model's error, which near the plateau exceeds the decrease the
+    // search asks for).
+    bool first_evaluation = true;
+    resize_buffer(last_evaluated_, x_.size());
     auto objective = [&](const Eigen::VectorXd& y, Eigen::VectorXd& grad) -> double {
       if (precondition) {
         precond_.solve_lt(y.data(), work_points_.col(first).data());
@@ -921,6 +939,11 @@ class Planner {
       // (the NaN of a skipped query can vanish in a term's comparisons). Say so with NaN; the
       // solver reads the deadline next and stops (state() is sticky and reads no clock).
       if (deadline.state() != DeadlineState::running) f = std::numeric_limits<double>::quiet_NaN();
+      if (memory_.deferred()) {
+        if (first_evaluation) memory_.commit();
+        if (last_evaluated_.size() == y.size()) last_evaluated_ = y;
+      }
+      first_evaluation = false;
       if (precondition) {
         grad.resize(3 * free_count);  // sized by the solver already: no allocation
         precond_.solve_l(work_gradient_.col(first).data(), grad.data());
@@ -930,9 +953,24 @@ class Planner {
       return f;
     };
     if (precondition) precond_.multiply_lt(offsets_.data(), x_.data());
-    const LbfgsResult<double> result = solver_.minimize(
-        objective, x_,
-        [](int, const Eigen::VectorXd&, double, const Eigen::VectorXd&) { return true; }, deadline);
+    auto commit_iterate = [&](int, const Eigen::VectorXd& y, double, const Eigen::VectorXd&) {
+      if (memory_.deferred() && y.size() == last_evaluated_.size() &&
+          std::equal(y.data(), y.data() + y.size(), last_evaluated_.data()))
+        memory_.commit();
+      return true;
+    };
+    LbfgsResult<double> result = solver_.minimize(objective, x_, commit_iterate, deadline);
+    if (result.status == LbfgsStatus::line_search_failed && memory_.model_radius > 0.0) {
+      // Where a trial point leaves a model's ball, f steps by the model's error there; a solver
+      // run to a tight tolerance can ask for less decrease than that and fail its line search.
+      // The rest of the way on the field itself, from the point reached.
+      memory_.model_radius = 0.0;
+      const LbfgsResult<double> exact = solver_.minimize(objective, x_, commit_iterate, deadline);
+      memory_.model_radius = model_radius;
+      result.iterations += exact.iterations;
+      result.evaluations += exact.evaluations;
+      result.status = exact.status;
+    }
     if (precondition) {
       resize_buffer(precond_y_, x_.size());
       precond_y_ = x_;
@@ -1006,6 +1044,7 @@ class Planner {
   } busy_;
   ControlPoints<double, 3> work_points_, work_gradient_, offsets_;
   DistanceMemory<double> memory_;
+  Eigen::VectorXd last_evaluated_;    // the solver's variable at its last evaluation (field model)
   CurveCollisionCost<double> curve_;  // J_c at the collisions of this plan's failed post-checks
   bool memory_valid_ = false;         // memory_ holds distances of the current plan() call
   Eigen::Vector3d memory_origin_ = Eigen::Vector3d::Zero();  // m, its frame's origin
