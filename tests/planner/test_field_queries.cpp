@@ -205,6 +205,11 @@ TEST_CASE("field_model_radius: the back end reads the field model, the post-chec
   REQUIRE(exact);
   CHECK(modelled.field_queries.total() == calls);
   CHECK(2 * modelled.field_queries.optimisation < exact.field_queries.optimisation);
+  // The same optimum within 1% and the same retries: re-centring the models at trial points
+  // instead of at iterates (no DistanceMemory::commit) ends here with 3 retries, J 23.2
+  // against 4.40 and nearly the exact optimisation's queries.
+  CHECK(modelled.retries == exact.retries);
+  CHECK(std::abs(modelled.cost.total - exact.cost.total) <= 0.01 * exact.cost.total);
   // The same post-check: the clearance sampled every 2 ms on the field itself.
   const auto& s = modelled.trajectory;
   double clearance = std::numeric_limits<double>::infinity();
