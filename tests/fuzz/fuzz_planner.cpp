@@ -123,6 +123,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   // bytes of the corpus decode as before.
   const bool query_every_sample = in.ConsumeBool();
   if (query_every_sample) p.field_lipschitz = 0.0;
+  // Issue 16: the field model off, at its default, or anywhere in (and beyond) its range.
+  const std::uint8_t model = in.ConsumeIntegral<std::uint8_t>();
+  if (model < 64)
+    p.field_model_radius = 0.0;
+  else if (model < 96)
+    p.field_model_radius = value(in, 0.0, 0.1, 4);
   Planner planner(p);
   const auto t0 = std::chrono::steady_clock::now();
   const PlanResult r = planner.plan(field, start, goal);

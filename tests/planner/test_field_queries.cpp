@@ -238,3 +238,35 @@ TEST_CASE("field_model_radius: preconditioned passes ignore it", "[planner]") {
   CHECK(b.trajectory.control_points() == a.trajectory.control_points());
   CHECK(b.field_queries.optimisation == a.field_queries.optimisation);
 }
+
+TEST_CASE("PlanResult::cost: the breakdown of the returned trajectory, from the plan's memory",
+          "[planner]") {
+  // Issue 16: the final cost breakdown reads the field in the last optimisation's frame with its
+  // distance memory (exact skips and reuses, no model). field_lipschitz = 0 plans the same
+  // trajectory bit for bit (the bound only saves queries) and queries every term of the
+  // breakdown: the same breakdown, bit for bit, for a fraction of the queries.
+  const understory::CylinderForest<double> forest(row_of_trunks());
+  State<double> start;
+  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
+  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  understory::PlannerParams with_memory, every_query;
+  with_memory.field_model_radius = every_query.field_model_radius = 0.0;
+  every_query.field_lipschitz = 0.0;
+  for (const double goal_x : {9.0, 30.0}) {
+    const Eigen::Vector3d goal(goal_x, 0.2, 1.2);
+    const PlanResult a = Planner(with_memory).plan(forest, start, goal);
+    const PlanResult b = Planner(every_query).plan(forest, start, goal);
+    REQUIRE(a);
+    REQUIRE(b);
+    REQUIRE(a.trajectory.control_points() == b.trajectory.control_points());
+    INFO("goal x " << goal_x << ": final-cost queries " << a.field_queries.final_cost << " / "
+                   << b.field_queries.final_cost);
+    CHECK(2 * a.field_queries.final_cost < b.field_queries.final_cost);
+    CHECK(a.cost.smoothness == b.cost.smoothness);
+    CHECK(a.cost.collision == b.cost.collision);
+    CHECK(a.cost.feasibility == b.cost.feasibility);
+    CHECK(a.cost.speed == b.cost.speed);
+    CHECK(a.cost.acceleration == b.cost.acceleration);
+    CHECK(a.cost.total == b.cost.total);
+  }
+}

@@ -94,7 +94,7 @@ struct PlannerParams {
   /// then minimises a model of J (at 1 cm, within ~4e-6 m of the field's distance 0.2 m from a
   /// 0.15 m trunk); the post-check still reads the field itself, so a success is verified
   /// exactly as without it. At 1 cm, on BM_PlanBruteForce at 1000 trees/ha: field queries per
-  /// plan p50 / p99 812 / 7,306 -> 380 / 1,502, the same exact successes; the paper cells
+  /// plan p50 / p99 812 / 7,306 -> 356 / 1,486, the same exact successes; the paper cells
   /// 300/300 with the same lengths and smoothness (docs/performance.md, "Session 10"). 0: off,
   /// every evaluation reads the field wherever the bound does not prove a term zero. Ignored
   /// with field_lipschitz = 0 (a field not vouched for).

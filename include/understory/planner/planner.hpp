@@ -709,12 +709,23 @@ class Planner {
           // The breakdown is a report, not part of the verdict: under the same deadline (polled
           // per query), so a long trajectory cannot overrun the budget here; if it expires, the
           // breakdown reads NaN and the checked trajectory is still returned.
+          // It reads the field exactly (no model) in the last optimisation's frame, with its
+          // distance memory: a term the Lipschitz bound proves zero is not queried again.
           counted.count = &queries.final_cost;
-          const detail::LocalFrameField<decltype(counted)> polled{counted, Eigen::Vector3d::Zero(),
-                                                                  &deadline};
+          const Eigen::Index n = r.trajectory.num_control_points();
+          bool in_memory_frame = memory_valid_;
+          if (in_memory_frame) {
+            resize_buffer(work_points_, 3, n);
+            in_memory_frame = work_points_.cols() == n;
+          }
+          const Eigen::Vector3d frame = in_memory_frame ? memory_origin_ : Eigen::Vector3d::Zero();
+          const detail::LocalFrameField<decltype(counted)> polled{counted, frame, &deadline};
+          memory_.model_radius = 0.0;
+          if (in_memory_frame) work_points_ = r.trajectory.control_points().colwise() - frame;
           TotalCost<double>(cost_params)
-              .evaluate(polled, r.trajectory.control_points(), r.trajectory.dt(), work_gradient_,
-                        &r.cost);
+              .evaluate(polled, in_memory_frame ? work_points_ : r.trajectory.control_points(),
+                        r.trajectory.dt(), work_gradient_, &r.cost,
+                        in_memory_frame ? &memory_ : nullptr);
           return finish(Status::success, "ok");
         }
         if (!check.collision_free) {
