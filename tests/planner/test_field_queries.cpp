@@ -182,7 +182,7 @@ TEST_CASE("astar_line_of_sight: a straight clear local problem needs no A* searc
 
 TEST_CASE("field_model_radius: the back end reads the field model, the post-check the field",
           "[planner]") {
-  // Issue 16: with the field model (the default 1 cm) an unpreconditioned optimisation, whose
+  // Issue 16: with the field model (1 cm) an unpreconditioned optimisation, whose
   // late iterations move the control points by far less than a centimetre, asks the field a
   // fraction of what it asks without; the plan it returns is checked on the field itself.
   const understory::CylinderForest<double> forest(row_of_trunks());
