@@ -10,6 +10,7 @@
 #include <time.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <limits>
 #include <random>
@@ -58,25 +59,30 @@ template <typename Params>
 struct has_field_model<Params, std::void_t<decltype(std::declval<Params>().field_model_radius)>>
     : std::true_type {};
 
-// PlannerParams::field_model_radius = 1 cm where the commit has it (on), else its default.
+// PlannerParams::field_model_radius = radius (m) where the commit has it, else its default;
+// a NaN radius keeps the default.
 template <typename Params>
-void set_field_model(Params& p, bool on) {
+void set_field_model(Params& p, double radius) {
   if constexpr (has_field_model<Params>::value) {
-    if (on) p.field_model_radius = 0.01;
+    if (!std::isnan(radius)) p.field_model_radius = radius;
   }
   (void)p;
-  (void)on;
+  (void)radius;
 }
+constexpr double kDefaultModel = std::numeric_limits<double>::quiet_NaN();
 
 template <typename Field>
 void run(benchmark::State& state, const Field& field, const std::vector<Problem>& problems) {
-  // Arg 0 More-Thuente, 1 Lewis-Overton, 2 More-Thuente with the field model (1 cm).
+  // Arg 0 More-Thuente (the default), 1 Lewis-Overton, 2 More-Thuente with the field model
+  // (1 cm; the default since session 11), 3 More-Thuente without it.
   understory::PlannerParams params;
   params.solver.line_search = state.range(0) == 1 ? understory::LineSearch::lewis_overton
                                                   : understory::LineSearch::more_thuente;
-  set_field_model(params, state.range(0) == 2);
+  set_field_model(params, state.range(0) == 2 ? 0.01 : state.range(0) == 3 ? 0.0 : kDefaultModel);
   state.SetLabel(std::string(understory::to_string(params.solver.line_search)) +
-                 (state.range(0) == 2 ? " + field model" : ""));
+                 (state.range(0) == 2   ? " + field model"
+                  : state.range(0) == 3 ? " without field model"
+                                        : ""));
   understory::Planner planner(params);
   for (const auto& p : problems) planner.plan(field, p.start, p.goal);  // warm the buffers
   std::vector<double> totals;
@@ -126,6 +132,7 @@ BENCHMARK(BM_PlanDenseAnalytic)
     ->Arg(0)
     ->Arg(1)
     ->Arg(2)
+    ->Arg(3)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(3.0);
 
@@ -153,6 +160,7 @@ BENCHMARK(BM_PlanDenseVoxelEsdf)
     ->Arg(0)
     ->Arg(1)
     ->Arg(2)
+    ->Arg(3)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(3.0);
 
@@ -233,13 +241,14 @@ struct has_precondition_retries<Params,
     : std::true_type {};
 
 // mode 1: PlannerParams::precondition_back_end, mode 2: precondition_retries, mode 3:
-// field_model_radius = 1 cm (the back end otherwise the default's), where the commit has them
-// (older commits ignore them and plan with their default).
+// field_model_radius = 1 cm (the default since session 11), mode 4: field_model_radius = 0
+// (off; the back end otherwise the default's), where the commit has them (older commits
+// ignore them and plan with their default).
 template <typename Params>
 void set_precondition(Params& p, long mode) {
   if constexpr (has_precondition<Params>::value) p.precondition_back_end = mode == 1;
   if constexpr (has_precondition_retries<Params>::value) p.precondition_retries = mode == 2;
-  set_field_model(p, mode == 3);
+  set_field_model(p, mode == 3 ? 0.01 : mode == 4 ? 0.0 : kDefaultModel);
   (void)p;
   (void)mode;
 }
@@ -316,6 +325,9 @@ BENCHMARK(BM_PlanBruteForce)
     ->Args({600, 3})
     ->Args({1000, 3})
     ->Args({1400, 3})
+    ->Args({600, 4})
+    ->Args({1000, 4})
+    ->Args({1400, 4})
     ->Iterations(400)
     ->Unit(benchmark::kMillisecond);
 

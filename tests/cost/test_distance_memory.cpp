@@ -324,7 +324,7 @@ TEST_CASE("DistanceMemory field model: within its Taylor bound of the field", "[
     const double d0 = field(x0, &g0, &h0);
     memory.record_point(0, x0, d0, g0, h0);
     memory.commit();
-    REQUIRE(memory.models(memory.point_at, memory.point_d, 0, x0 + e));
+    REQUIRE(memory.models(memory.point_at, memory.point_d, memory.point_exact_only, 0, x0 + e));
     Eigen::Vector3d g_model;
     const double d_model = DistanceMemory<double>::model(
         memory.point_at, memory.point_d, memory.point_g, memory.point_h, 0, x0 + e, g_model);
@@ -338,10 +338,11 @@ TEST_CASE("DistanceMemory field model: within its Taylor bound of the field", "[
   CHECK(worst_g <= 1.0);
   // Beyond the radius, or with the model off, no model.
   memory.model_radius = radius;
-  CHECK_FALSE(memory.models(memory.point_at, memory.point_d, 0,
+  CHECK_FALSE(memory.models(memory.point_at, memory.point_d, memory.point_exact_only, 0,
                             memory.point_at.col(0) + Eigen::Vector3d(0.0, 0.0, 1.01 * radius)));
   memory.model_radius = 0.0;
-  CHECK_FALSE(memory.models(memory.point_at, memory.point_d, 0, memory.point_at.col(0)));
+  CHECK_FALSE(memory.models(memory.point_at, memory.point_d, memory.point_exact_only, 0,
+                            memory.point_at.col(0)));
 }
 
 namespace {
@@ -456,5 +457,69 @@ TEST_CASE("DistanceMemory field model: the modelled cost's gradient matches cent
       CHECK((g.middleCols(3, 10) - fd.middleCols(3, 10)).norm() <= 1e-6 * scale);
       CHECK(fd.norm() > 0.0);
     }
+  }
+}
+
+TEST_CASE("DistanceMemory model check: where the nearest trunk changes, the field, then no model",
+          "[cost]") {
+  // Two trunks 1 m apart, the points 4 mm on one side of the plane between them: their models
+  // are anchored on the nearer trunk. 4 mm across the plane the other trunk is nearer: the
+  // model over-reads d by ~8 mm there, and its gradient points the wrong way in y.
+  PrimitiveField<double> field;
+  field.primitives.push_back({Eigen::Vector3d(2.5, 0.5, 0.0), 0.15, true});
+  field.primitives.push_back({Eigen::Vector3d(2.5, -0.5, 0.0), 0.15, true});
+  CostParams<double> params;
+  params.fixed_end = 3;
+  const TotalCost<double> cost(params);
+  auto line_at = [](double y) {
+    ControlPoints<double, 3> q(3, 16);
+    for (int i = 0; i < 16; ++i) q.col(i) << 0.6 + 0.25 * i, y, 0.5;
+    return q;
+  };
+  for (const bool across : {false, true}) {
+    INFO((across ? "across the plane" : "on the same side"));
+    std::size_t calls = 0;
+    const Counted counted{&field, &calls};
+    DistanceMemory<double> memory;
+    memory.model_radius = 0.01;
+    ControlPoints<double, 3> g, g_exact;
+    cost.evaluate(counted, line_at(0.004), 0.3, g, nullptr, &memory);
+    memory.commit();
+    // Same side: 4 mm further from the plane, where the models are within their Taylor bound.
+    const ControlPoints<double, 3> moved = line_at(across ? -0.004 : 0.008);
+    const double f_exact = cost.evaluate(field, moved, 0.3, g_exact);
+    const std::size_t anchored = calls;
+    const double f_model = cost.evaluate(counted, moved, 0.3, g, nullptr, &memory);
+    CHECK(calls == anchored);
+    REQUIRE(memory.modelled_points > 0);
+    REQUIRE(memory.modelled_knots > 0);
+    CHECK((std::abs(f_model - f_exact) > 1e-3 * std::abs(f_exact)) == across);
+    // The check queries every column the model would serve: the exact cost, bit for bit.
+    memory.check_models = true;
+    const std::size_t modelled = memory.modelled_points + memory.modelled_knots;
+    const double f_checked = cost.evaluate(counted, moved, 0.3, g, nullptr, &memory);
+    memory.check_models = false;
+    memory.commit();
+    CHECK(calls - anchored == modelled);
+    CHECK(f_checked == f_exact);
+    CHECK((g.array() == g_exact.array()).all());
+    const double exact_only = memory.point_exact_only.sum() + memory.knot_exact_only.sum();
+    CHECK(static_cast<double>(memory.model_disagreements) == exact_only);
+    if (!across) {
+      CHECK(memory.model_disagreements == 0);
+      continue;
+    }
+    // Every modelled column disagreed (the points' and knots' y flips sign across the plane).
+    CHECK(memory.model_disagreements == modelled);
+    // Exact-only until reset(): within 1 mm of the new queries the columns read the field.
+    const std::size_t before = calls, modelled_before = memory.modelled_points;
+    const ControlPoints<double, 3> nudged = line_at(-0.0045);
+    const double f_nudged = cost.evaluate(counted, nudged, 0.3, g, nullptr, &memory);
+    CHECK(calls - before == modelled);
+    CHECK(memory.modelled_points == modelled_before);
+    CHECK(f_nudged == cost.evaluate(field, nudged, 0.3, g_exact));
+    memory.reset(16);
+    CHECK(memory.point_exact_only.sum() == 0.0);
+    CHECK(memory.model_disagreements == 0);
   }
 }

@@ -53,8 +53,18 @@
 // BM_PlanBruteForce at 1400 trees/ha, 30 of 200 optimisations ended in a failed line search
 // that way; none with the commit). At the iterate each re-queried column
 // has e = 0, so the commit leaves its value and gradient as the solver holds them.
+//
+// Checked at the end (check_models): where the solver stops, the planner evaluates once more
+// with the check on. Each point or knot the model would serve is queried instead, and the
+// model compared with the field there. A column whose model is off by more than 0.1 r in d or
+// 0.25 in grad d is one where the nearest obstacle changed inside its ball (the Taylor
+// remainder at |e| = r and rho = 0.1 m is a twentieth of either; a linear model's error,
+// H0 = 0, half): it is exact-only for the rest of the optimisation, and the solver goes on
+// from there. The point it returns is then one where the model agrees with the field at every
+// column that reads it.
 
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <limits>
 
@@ -101,13 +111,21 @@ struct DistanceMemory {
   Eigen::Matrix<Scalar, 1, Eigen::Dynamic> pending_point_d, pending_knot_d;
   Eigen::Matrix<Scalar, 9, Eigen::Dynamic> pending_point_h, pending_knot_h;
   Eigen::Matrix<Scalar, 1, Eigen::Dynamic> pending_point_flag, pending_knot_flag;
+  /// Model check (header comment, "Checked at the end"): while true, a point or knot the model
+  /// would serve is queried instead and the model compared with the field there; where they
+  /// disagree (model_disagrees) the column is marked exact-only until reset().
+  bool check_models = false;
+  /// Column i is never modelled again in this optimisation iff *_exact_only[i] != 0.
+  Eigen::Matrix<Scalar, 1, Eigen::Dynamic> point_exact_only, knot_exact_only;
+  std::size_t model_disagreements = 0;  ///< columns marked exact-only, since reset()
 
   /// Forgets every distance and sizes the memory for n control points (allocates only when
   /// n changes). A failed allocation (std::bad_alloc, propagated) leaves the memory empty
   /// and valid (resize_buffer), so the next reset() works.
   void reset(Eigen::Index n) {
     skipped_points = skipped_knots = reused_points = reused_knots = cross_points = 0;
-    modelled_points = modelled_knots = 0;
+    modelled_points = modelled_knots = model_disagreements = 0;
+    check_models = false;
     resize_buffer(point_at, 3, n);
     resize_buffer(knot_at, 3, n);
     resize_buffer(point_g, 3, n);
@@ -126,6 +144,10 @@ struct DistanceMemory {
     resize_buffer(pending_knot_flag, n);
     pending_point_flag.setZero();
     pending_knot_flag.setZero();
+    resize_buffer(point_exact_only, n);
+    resize_buffer(knot_exact_only, n);
+    point_exact_only.setZero();
+    knot_exact_only.setZero();
     resize_buffer(point_d, n);
     resize_buffer(knot_d, n);
     point_d.setConstant(-std::numeric_limits<Scalar>::infinity());
@@ -180,13 +202,24 @@ struct DistanceMemory {
     pending_knot_flag.setZero();
   }
 
-  /// True iff column i of `at`/`d` holds a query within model_radius of x (never with
-  /// model_radius = 0 or lipschitz = 0).
+  /// True iff column i of `at`/`d` holds a query within model_radius of x and the column is
+  /// not exact-only (never with model_radius = 0 or lipschitz = 0).
   bool models(const ControlPoints<Scalar, 3>& at, const Eigen::Matrix<Scalar, 1, Eigen::Dynamic>& d,
-              Eigen::Index i, const Vector3<Scalar>& x) const {
-    return model_radius > Scalar(0) && lipschitz > Scalar(0) &&
+              const Eigen::Matrix<Scalar, 1, Eigen::Dynamic>& exact_only, Eigen::Index i,
+              const Vector3<Scalar>& x) const {
+    return model_radius > Scalar(0) && lipschitz > Scalar(0) && exact_only[i] == Scalar(0) &&
            d[i] != -std::numeric_limits<Scalar>::infinity() &&
            (x - at.col(i)).squaredNorm() <= model_radius * model_radius;
+  }
+
+  /// The model check's test (header comment): the model's d or grad d is off the field's by
+  /// more than kModelDistanceTolerance r or kModelGradientTolerance. A NaN disagrees.
+  static constexpr double kModelDistanceTolerance = 0.1;
+  static constexpr double kModelGradientTolerance = 0.25;
+  bool model_disagrees(Scalar d_model, const Vector3<Scalar>& g_model, Scalar d,
+                       const Vector3<Scalar>& g) const {
+    return !(std::abs(d_model - d) <= Scalar(kModelDistanceTolerance) * model_radius &&
+             (g_model - g).norm() <= Scalar(kModelGradientTolerance));
   }
 
   /// The field model at x from column i of at/d/g/h (header comment): returns d(x), sets
@@ -294,8 +327,12 @@ class TotalCost {
           Scalar d;
           const bool reuse =
               memory && memory->same_point(memory->knot_at, memory->knot_d, i, knot.p);
-          const bool modelled =
-              !reuse && memory && memory->models(memory->knot_at, memory->knot_d, i, knot.p);
+          bool modelled =
+              !reuse && memory &&
+              memory->models(memory->knot_at, memory->knot_d, memory->knot_exact_only, i, knot.p);
+          // The model check queries the field where the model would serve, and compares.
+          const bool check = modelled && memory->check_models;
+          if (check) modelled = false;
           if (reuse) {
             ++memory->skipped_knots;
             ++memory->reused_knots;
@@ -313,6 +350,16 @@ class TotalCost {
             // the field model then reads H0 = 0, not the previous knot's.
             h.setZero();
             d = detail::distance_with_hessian_at(field, knot.p, t, params_.speed_distance, g, h);
+            if (check) {
+              Vector3<Scalar> g_model;
+              const Scalar d_model =
+                  DistanceMemory<Scalar>::model(memory->knot_at, memory->knot_d, memory->knot_g,
+                                                memory->knot_h, i, knot.p, g_model);
+              if (memory->model_disagrees(d_model, g_model, d, g)) {
+                memory->knot_exact_only[i] = Scalar(1);
+                ++memory->model_disagreements;
+              }
+            }
           }
           // A modelled d is not a distance the field gave: J_c's cross bound below takes the
           // Lipschitz bound from the knot's last query instead.
@@ -343,7 +390,9 @@ class TotalCost {
           ++memory->reused_points;
           terms.collision += CollisionCost<Scalar>::point_term_from(
               memory->point_d[i], memory->point_g.col(i), i, params_, all, gradient, w.collision);
-        } else if (memory && memory->models(memory->point_at, memory->point_d, i, q_i)) {
+        } else if (memory && !memory->check_models &&
+                   memory->models(memory->point_at, memory->point_d, memory->point_exact_only, i,
+                                  q_i)) {
           ++memory->skipped_points;
           ++memory->modelled_points;
           Vector3<Scalar> g_point;
@@ -366,6 +415,17 @@ class TotalCost {
           } else {
             terms.collision += CollisionCost<Scalar>::point_term(
                 field, q, i, dt, params_, all, gradient, w.collision, &d_point, &g_point);
+          }
+          if (memory->check_models &&
+              memory->models(memory->point_at, memory->point_d, memory->point_exact_only, i, q_i)) {
+            Vector3<Scalar> g_model;
+            const Scalar d_model =
+                DistanceMemory<Scalar>::model(memory->point_at, memory->point_d, memory->point_g,
+                                              memory->point_h, i, q_i, g_model);
+            if (memory->model_disagrees(d_model, g_model, d_point, g_point)) {
+              memory->point_exact_only[i] = Scalar(1);
+              ++memory->model_disagreements;
+            }
           }
           memory->record_point(i, q_i, d_point, g_point, h_point);
         } else {

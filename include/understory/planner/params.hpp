@@ -91,15 +91,17 @@ struct PlannerParams {
   /// query, the unpreconditioned back end reads its distance from the second-order Taylor
   /// model of that query (d, grad d and the Hessian, where the field gives one) instead of the
   /// field (cost/total_cost.hpp, "Field model"; docs/planner.md, "Field model"). The solver
-  /// then minimises a model of J; the post-check still reads the field itself, so a success is
-  /// verified exactly as without it. At 0.01 m, on BM_PlanBruteForce at 1000 trees/ha: field
-  /// queries per plan p50 / p99 812 / 7,306 -> 356 / 1,486, CPU p50 0.27x -> 0.19x and p99
-  /// 0.33x -> 0.15x of b60488f. 0 (the default): off, every evaluation reads the field wherever
-  /// the bound does not prove a term zero. Off by default because its flights came closer to
-  /// the trunks: over 830 simulated flights on the perfect-hit map, 17 passes within 0.25 m
-  /// against 10 and 3 collisions against 2 (docs/planner.md, "Field model"). Ignored with
-  /// field_lipschitz = 0 (a field not vouched for).
-  double field_model_radius = 0.0;
+  /// then minimises a model of J; where it stops, every modelled distance is compared with
+  /// the field once, and a point where the nearest obstacle changed inside its model's ball
+  /// reads the field for the rest of the optimisation ("Checked at the end"). The post-check
+  /// still reads the field itself, so a success is verified exactly as without it. At the
+  /// default 0.01 m, on BM_PlanBruteForce at 1000 trees/ha: field queries per plan p50 / p99
+  /// 790 / 7,302 -> 360 / 1,509, CPU p50 0.27x -> 0.19x and p99 0.33x -> 0.16x of b60488f;
+  /// over 830 simulated flights 827 successes against 826 without it, and no more close
+  /// passes (docs/planner.md, "Field model"). 0: off, every evaluation reads the field
+  /// wherever the bound does not prove a term zero. Ignored with field_lipschitz = 0 (a field
+  /// not vouched for).
+  double field_model_radius = 0.01;
   /// A* line of sight (static fields): when the straight segment start -> local goal passes
   /// the key waypoints' sampled test (AStarParams::line_of_sight_step = resolution / 2), it is
   /// the front end's path, without a lattice search or pruning (docs/frontend.md, "Line of

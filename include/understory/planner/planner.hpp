@@ -276,6 +276,9 @@ class Planner {
   /// stretched without bound. 0.002 to 1 gave the same evaluations within 10% on the planner
   /// benchmarks; 1 kept every success count (docs/performance.md, "Query economy").
   static constexpr double kPreconditionerShift = 1.0;
+  /// Model checks per optimisation (field_model_radius > 0); the last continuation reads the
+  /// field alone, so the check cannot loop.
+  static constexpr int kModelCheckRounds = 3;
   /// Largest |coordinate| (m) of a start or goal for a given lattice resolution: doubles
   /// there are spaced at most resolution * 1e-6 apart (|p| eps <= 1e-6 resolution), so a
   /// step of the extension or the lattice still moves a point. 4.5e8 m at 0.1 m.
@@ -971,7 +974,39 @@ class Planner {
       return true;
     };
     LbfgsResult<double> result = solver_.minimize(objective, x_, commit_iterate, deadline);
-    if (result.status == LbfgsStatus::line_search_failed && memory_.model_radius > 0.0) {
+    // The model check (cost/total_cost.hpp, "Checked at the end"): the point the solver
+    // stopped at is evaluated once more with every modelled column queried; where a model
+    // disagrees with the field, that column is exact-only and the solver goes on. The last of
+    // kModelCheckRounds continuations reads the field alone.
+    auto model_check_applies = [](LbfgsStatus status) {
+      return status == LbfgsStatus::converged_gradient ||
+             status == LbfgsStatus::stopped_on_plateau || status == LbfgsStatus::stalled ||
+             status == LbfgsStatus::max_iterations;
+    };
+    bool finished_on_field = false;
+    for (int round = 0; memory_.deferred() && model_check_applies(result.status); ++round) {
+      free_block() = Eigen::Map<const Eigen::Matrix3Xd>(x_.data(), 3, free_count);
+      const std::size_t disagreements = memory_.model_disagreements;
+      memory_.check_models = true;
+      cost.evaluate(local_field, work_points_, dt, work_gradient_, nullptr, &memory_, &curve_);
+      memory_.check_models = false;
+      memory_.commit();
+      ++result.evaluations;
+      if (memory_.model_disagreements == disagreements ||
+          deadline.state() != DeadlineState::running)
+        break;
+      const bool last = round + 1 == kModelCheckRounds;
+      if (last) memory_.model_radius = 0.0;
+      const LbfgsResult<double> more = solver_.minimize(objective, x_, commit_iterate, deadline);
+      if (last) memory_.model_radius = model_radius;
+      result.iterations += more.iterations;
+      result.evaluations += more.evaluations;
+      result.status = more.status;
+      finished_on_field = last;
+      if (last) break;
+    }
+    if (result.status == LbfgsStatus::line_search_failed && memory_.model_radius > 0.0 &&
+        !finished_on_field) {
       // Where a trial point leaves a model's ball, f steps by the model's error there; a solver
       // run to a tight tolerance can ask for less decrease than that and fail its line search.
       // The rest of the way on the field itself, from the point reached.
