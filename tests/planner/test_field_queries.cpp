@@ -239,6 +239,26 @@ TEST_CASE("field_model_radius: preconditioned passes ignore it", "[planner]") {
   CHECK(b.field_queries.optimisation == a.field_queries.optimisation);
 }
 
+TEST_CASE("field_model_radius: ignored with field_lipschitz = 0, its check too", "[planner]") {
+  // A field not vouched for (field_lipschitz = 0) is read at every point: no model serves a
+  // column, so there is nothing to check where the solver stops and no evaluation is added.
+  const understory::CylinderForest<double> forest(row_of_trunks());
+  State<double> start;
+  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
+  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  understory::PlannerParams model, none;
+  model.field_lipschitz = none.field_lipschitz = 0.0;
+  model.field_model_radius = 0.01;
+  none.field_model_radius = 0.0;
+  const PlanResult a = Planner(model).plan(forest, start, Eigen::Vector3d(9.0, 0.2, 1.2));
+  const PlanResult b = Planner(none).plan(forest, start, Eigen::Vector3d(9.0, 0.2, 1.2));
+  REQUIRE(a);
+  REQUIRE(b);
+  CHECK(a.trajectory.control_points() == b.trajectory.control_points());
+  CHECK(a.solver_evaluations == b.solver_evaluations);
+  CHECK(a.field_queries.optimisation == b.field_queries.optimisation);
+}
+
 TEST_CASE("PlanResult::cost: the breakdown of the returned trajectory, from the plan's memory",
           "[planner]") {
   // Issue 16: the final cost breakdown reads the field in the last optimisation's frame with its

@@ -164,6 +164,8 @@ struct DistanceMemory {
   }
 
   bool deferred() const { return model_radius > Scalar(0); }
+  /// True iff the field model can serve a column (model_radius > 0 and lipschitz > 0).
+  bool modelling() const { return model_radius > Scalar(0) && lipschitz > Scalar(0); }
 
   /// Remembers a query of column i: at once, or (field model on) pending until commit().
   void record_point(Eigen::Index i, const Vector3<Scalar>& x, Scalar d, const Vector3<Scalar>& g,

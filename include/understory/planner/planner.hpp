@@ -984,7 +984,7 @@ class Planner {
              status == LbfgsStatus::max_iterations;
     };
     bool finished_on_field = false;
-    for (int round = 0; memory_.deferred() && model_check_applies(result.status); ++round) {
+    for (int round = 0; memory_.modelling() && model_check_applies(result.status); ++round) {
       free_block() = Eigen::Map<const Eigen::Matrix3Xd>(x_.data(), 3, free_count);
       const std::size_t disagreements = memory_.model_disagreements;
       memory_.check_models = true;
