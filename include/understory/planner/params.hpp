@@ -96,11 +96,11 @@ struct PlannerParams {
   /// reads the field for the rest of the optimisation ("Checked at the end"). The post-check
   /// still reads the field itself, so a success is verified exactly as without it. At the
   /// default 0.01 m, on BM_PlanBruteForce at 1000 trees/ha: field queries per plan p50 / p99
-  /// 790 / 7,302 -> 360 / 1,509, CPU p50 0.27x -> 0.19x and p99 0.33x -> 0.16x of b60488f;
-  /// over 830 simulated flights 827 successes against 826 without it, and no more close
-  /// passes (docs/planner.md, "Field model"). 0: off, every evaluation reads the field
-  /// wherever the bound does not prove a term zero. Ignored with field_lipschitz = 0 (a field
-  /// not vouched for).
+  /// 790 / 7,302 -> 360 / 1,509, CPU p50 0.27x -> 0.19x and p99 0.33x -> 0.15x of b60488f;
+  /// over 830 simulated flights 827 successes against 826 without it, 2 grazes against 2,
+  /// and no drift towards the trunks (per flight 443 further, 381 closer; docs/planner.md,
+  /// "Field model"). 0: off, every evaluation reads the field wherever the bound does not
+  /// prove a term zero. Ignored with field_lipschitz = 0 (a field not vouched for).
   double field_model_radius = 0.01;
   /// A* line of sight (static fields): when the straight segment start -> local goal passes
   /// the key waypoints' sampled test (AStarParams::line_of_sight_step = resolution / 2), it is
