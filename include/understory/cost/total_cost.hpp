@@ -224,6 +224,23 @@ struct DistanceMemory {
              (g_model - g).norm() <= Scalar(kModelGradientTolerance));
   }
 
+  /// The model check at column i of a point or knot memory (at/d/g/h, exact_only): compares
+  /// its model at x with the field's d and g just queried there, and marks the column
+  /// exact-only where they disagree.
+  void check_model(const ControlPoints<Scalar, 3>& at,
+                   const Eigen::Matrix<Scalar, 1, Eigen::Dynamic>& d_at,
+                   const ControlPoints<Scalar, 3>& g_at,
+                   const Eigen::Matrix<Scalar, 9, Eigen::Dynamic>& h_at,
+                   Eigen::Matrix<Scalar, 1, Eigen::Dynamic>& exact_only, Eigen::Index i,
+                   const Vector3<Scalar>& x, Scalar d, const Vector3<Scalar>& g) {
+    Vector3<Scalar> g_model;
+    const Scalar d_model = model(at, d_at, g_at, h_at, i, x, g_model);
+    if (model_disagrees(d_model, g_model, d, g)) {
+      exact_only[i] = Scalar(1);
+      ++model_disagreements;
+    }
+  }
+
   /// The field model at x from column i of at/d/g/h (header comment): returns d(x), sets
   /// grad d(x) and, when given, the Hessian (H0).
   static Scalar model(const ControlPoints<Scalar, 3>& at,
@@ -352,16 +369,9 @@ class TotalCost {
             // the field model then reads H0 = 0, not the previous knot's.
             h.setZero();
             d = detail::distance_with_hessian_at(field, knot.p, t, params_.speed_distance, g, h);
-            if (check) {
-              Vector3<Scalar> g_model;
-              const Scalar d_model =
-                  DistanceMemory<Scalar>::model(memory->knot_at, memory->knot_d, memory->knot_g,
-                                                memory->knot_h, i, knot.p, g_model);
-              if (memory->model_disagrees(d_model, g_model, d, g)) {
-                memory->knot_exact_only[i] = Scalar(1);
-                ++memory->model_disagreements;
-              }
-            }
+            if (check)
+              memory->check_model(memory->knot_at, memory->knot_d, memory->knot_g, memory->knot_h,
+                                  memory->knot_exact_only, i, knot.p, d, g);
           }
           // A modelled d is not a distance the field gave: J_c's cross bound below takes the
           // Lipschitz bound from the knot's last query instead.
@@ -419,16 +429,9 @@ class TotalCost {
                 field, q, i, dt, params_, all, gradient, w.collision, &d_point, &g_point);
           }
           if (memory->check_models &&
-              memory->models(memory->point_at, memory->point_d, memory->point_exact_only, i, q_i)) {
-            Vector3<Scalar> g_model;
-            const Scalar d_model =
-                DistanceMemory<Scalar>::model(memory->point_at, memory->point_d, memory->point_g,
-                                              memory->point_h, i, q_i, g_model);
-            if (memory->model_disagrees(d_model, g_model, d_point, g_point)) {
-              memory->point_exact_only[i] = Scalar(1);
-              ++memory->model_disagreements;
-            }
-          }
+              memory->models(memory->point_at, memory->point_d, memory->point_exact_only, i, q_i))
+            memory->check_model(memory->point_at, memory->point_d, memory->point_g, memory->point_h,
+                                memory->point_exact_only, i, q_i, d_point, g_point);
           memory->record_point(i, q_i, d_point, g_point, h_point);
         } else {
           Scalar d_point;
