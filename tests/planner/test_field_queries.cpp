@@ -53,12 +53,18 @@ std::vector<Trunk<double>> row_of_trunks() {
   return trunks;
 }
 
-template <typename Field>
-void check_counts(const Field& field, const std::size_t& calls) {
-  Planner planner;
+// The start of every row-of-trunks problem: 1 m up, flying along the row at 1 m/s.
+State<double> row_start() {
   State<double> start;
   start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
   start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  return start;
+}
+
+template <typename Field>
+void check_counts(const Field& field, const std::size_t& calls) {
+  Planner planner;
+  const State<double> start = row_start();
   const PlanResult r = planner.plan(field, start, Eigen::Vector3d(9.0, 0.2, 1.2));
   INFO(r.message);
   REQUIRE(r);
@@ -91,9 +97,7 @@ TEST_CASE("precondition_back_end plans the row of trunks in few evaluations", "[
   // Issue 16: L-BFGS on the free control points spends 439 evaluations here (two optimisations
   // to max_iterations); on y = L^T x (precondition_back_end, cost/jerk_preconditioner.hpp) 160.
   const understory::CylinderForest<double> forest(row_of_trunks());
-  State<double> start;
-  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
-  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  const State<double> start = row_start();
   understory::PlannerParams params;
   params.precondition_back_end = true;
   Planner planner(params);
@@ -117,9 +121,7 @@ TEST_CASE(
   std::vector<Trunk<double>> beside = row_of_trunks();
   for (Trunk<double>& t : beside) t.center.y() += 3.0;
   const understory::CylinderForest<double> clear(beside);
-  State<double> start;
-  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
-  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  const State<double> start = row_start();
   understory::PlannerParams params;
   Planner plain(params);
   params.precondition_retries = true;
@@ -158,9 +160,7 @@ TEST_CASE("astar_line_of_sight: a straight clear local problem needs no A* searc
   for (Trunk<double>& t : trunks) t.center.y() += 3.0;  // beside the line, 2.5 m away
   const understory::CylinderForest<double> forest(trunks);
   std::size_t calls = 0;
-  State<double> start;
-  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
-  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  const State<double> start = row_start();
   understory::PlannerParams params;
   params.astar_line_of_sight = true;
   Planner planner(params);
@@ -186,9 +186,7 @@ TEST_CASE("field_model_radius: the back end reads the field model, the post-chec
   // late iterations move the control points by far less than a centimetre, asks the field a
   // fraction of what it asks without; the plan it returns is checked on the field itself.
   const understory::CylinderForest<double> forest(row_of_trunks());
-  State<double> start;
-  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
-  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  const State<double> start = row_start();
   const Eigen::Vector3d goal(30.0, 0.2, 1.2);
   understory::PlannerParams model_params, exact_params;
   model_params.field_model_radius = 0.01;
@@ -221,9 +219,7 @@ TEST_CASE("field_model_radius: the back end reads the field model, the post-chec
 
 TEST_CASE("field_model_radius: preconditioned passes ignore it", "[planner]") {
   const understory::CylinderForest<double> forest(row_of_trunks());
-  State<double> start;
-  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
-  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  const State<double> start = row_start();
   const Eigen::Vector3d goal(9.0, 0.2, 1.2);
   // precondition_back_end: every pass preconditioned here, none reads the model.
   understory::PlannerParams pre;
@@ -243,9 +239,7 @@ TEST_CASE("field_model_radius: ignored with field_lipschitz = 0, its check too",
   // A field not vouched for (field_lipschitz = 0) is read at every point: no model serves a
   // column, so there is nothing to check where the solver stops and no evaluation is added.
   const understory::CylinderForest<double> forest(row_of_trunks());
-  State<double> start;
-  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
-  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  const State<double> start = row_start();
   understory::PlannerParams model, none;
   model.field_lipschitz = none.field_lipschitz = 0.0;
   model.field_model_radius = 0.01;
@@ -266,9 +260,7 @@ TEST_CASE("PlanResult::cost: the breakdown of the returned trajectory, from the 
   // trajectory bit for bit (the bound only saves queries) and queries every term of the
   // breakdown: the same breakdown, bit for bit, for a fraction of the queries.
   const understory::CylinderForest<double> forest(row_of_trunks());
-  State<double> start;
-  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
-  start.velocity = Eigen::Vector3d(1.0, 0.0, 0.0);
+  const State<double> start = row_start();
   understory::PlannerParams with_memory, every_query;
   with_memory.field_model_radius = every_query.field_model_radius = 0.0;
   every_query.field_lipschitz = 0.0;
