@@ -5,6 +5,8 @@
 // BM_PlanBruteForce (issue 16): the caller's field is expensive, as a KD-tree or an FCL
 // distance is: a functor that scans 100 trunks per query. Counters: field queries per plan
 // (median, p99, by stage) and CPU time per plan (median, p99) at 600, 1000, 1400 trees/ha.
+// BM_ReplanBruteForce: the same problems and field in a replanning loop (0.1 s cycles), cold
+// against PlannerParams::warm_start.
 #include <benchmark/benchmark.h>
 
 #include <time.h>
@@ -188,18 +190,18 @@ struct CountingTrunks {
 
 // True iff r is a success that an independent check confirms: the start state within 1e-6,
 // clearance >= drone radius sampled every 2 ms, |v| and |a| within (1 + tol) of the limits.
-bool exact_success(const understory::PlanResult& r, const BruteForceProblem& p,
-                   const understory::PlannerParams& params) {
+bool exact_success(const understory::PlanResult& r, const understory::State<double>& start,
+                   const BruteForceTrunks& field, const understory::PlannerParams& params) {
   if (!r) return false;
   const auto& s = r.trajectory;
-  if ((s.position(0.0) - p.start.position).norm() > 1e-6 ||
-      (s.velocity(0.0) - p.start.velocity).norm() > 1e-6 ||
-      (s.acceleration(0.0) - p.start.acceleration).norm() > 1e-6)
+  if ((s.position(0.0) - start.position).norm() > 1e-6 ||
+      (s.velocity(0.0) - start.velocity).norm() > 1e-6 ||
+      (s.acceleration(0.0) - start.acceleration).norm() > 1e-6)
     return false;
-  const double v_max = std::max(params.v_max, p.start.velocity.norm());
+  const double v_max = std::max(params.v_max, start.velocity.norm());
   const double tol = 1.0 + params.limit_tolerance;
   for (double t = 0.0; t <= s.duration(); t += 0.002) {
-    if (p.field(s.position(t), nullptr) < params.drone_radius) return false;
+    if (field(s.position(t), nullptr) < params.drone_radius) return false;
     if (s.velocity(t).norm() > v_max * tol || s.acceleration(t).norm() > params.a_max * tol)
       return false;
   }
@@ -275,7 +277,7 @@ void BM_PlanBruteForce(benchmark::State& state) {
     const understory::PlanResult r = planner.plan(CountingTrunks{p.field, &calls}, p.start, p.goal);
     queries.push_back(static_cast<double>(calls));
     evaluations.push_back(r.solver_evaluations);
-    exact += exact_success(r, p, params) ? 1 : 0;
+    exact += exact_success(r, p.start, p.field, params) ? 1 : 0;
     retries += r.retries;
     if (r) {
       length += r.trajectory.duration();
@@ -329,6 +331,98 @@ BENCHMARK(BM_PlanBruteForce)
     ->Args({1000, 4})
     ->Args({1400, 4})
     ->Iterations(400)
+    ->Unit(benchmark::kMillisecond);
+
+template <typename Params, typename = void>
+struct has_warm_start : std::false_type {};
+template <typename Params>
+struct has_warm_start<Params, std::void_t<decltype(std::declval<Params>().warm_start)>>
+    : std::true_type {};
+template <typename Params>
+void set_warm_start(Params& p, bool on) {
+  if constexpr (has_warm_start<Params>::value) p.warm_start = on;
+  (void)p;
+  (void)on;
+}
+template <typename Result, typename = void>
+struct has_warm_result : std::false_type {};
+template <typename Result>
+struct has_warm_result<Result, std::void_t<decltype(std::declval<Result>().warm_start)>>
+    : std::true_type {};
+template <typename Result>
+bool warm_seeded(const Result& r) {
+  if constexpr (has_warm_result<Result>::value)
+    return r.warm_start == decltype(r.warm_start)::seeded;
+  (void)r;
+  return false;
+}
+
+// BM_ReplanBruteForce: the replanning loop of a flight on the same 200 problems and field.
+// From each problem's start, kReplanCycles plans 0.1 s apart (FlightManager's cycle), each
+// from the previous plan's state 0.1 s in, with start_time advancing by 0.1 s; a failed plan
+// ends that loop. Args: trees per hectare, PlannerParams::warm_start (0 off, 1 on; a commit
+// without it plans cold). Counters are over the replans (every plan after a loop's first,
+// which is cold either way): CPU per plan (median, p99), field queries and evaluations per
+// plan, exact successes (exact_success against that replan's start) and warm-seeded plans.
+// Each iteration flies one problem's loop, so 200 iterations fly them all once.
+constexpr int kReplanCycles = 10;
+void BM_ReplanBruteForce(benchmark::State& state) {
+  const auto problems = make_brute_force_problems(static_cast<double>(state.range(0)));
+  understory::PlannerParams params;
+  set_warm_start(params, state.range(1) == 1);
+  std::vector<double> cpu_ms, queries, evaluations;
+  int replans = 0, exact = 0, seeded = 0;
+  double jerk = 0;
+  std::size_t k = 0;
+  for (auto _ : state) {
+    const auto& p = problems[k++ % problems.size()];
+    understory::Planner planner(params);
+    understory::State<double> start = p.start;
+    double t = 0.0;
+    for (int c = 0; c < kReplanCycles; ++c, t += 0.1) {
+      std::size_t calls = 0;
+      timespec t0{}, t1{};
+      clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t0);
+      const understory::PlanResult r =
+          planner.plan(CountingTrunks{p.field, &calls}, start, p.goal, t);
+      clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t1);
+      benchmark::DoNotOptimize(r.trajectory);
+      if (c > 0) {
+        state.PauseTiming();
+        ++replans;
+        cpu_ms.push_back(1e3 * (t1.tv_sec - t0.tv_sec) + 1e-6 * (t1.tv_nsec - t0.tv_nsec));
+        queries.push_back(static_cast<double>(calls));
+        evaluations.push_back(r.solver_evaluations);
+        exact += exact_success(r, start, p.field, params) ? 1 : 0;
+        seeded += warm_seeded(r) ? 1 : 0;
+        if (r) jerk += r.cost.smoothness;
+        state.ResumeTiming();
+      }
+      if (!r) break;
+      start.position = r.trajectory.position(0.1);
+      start.velocity = r.trajectory.velocity(0.1);
+      start.acceleration = r.trajectory.acceleration(0.1);
+    }
+  }
+  state.counters["replans"] = replans;
+  state.counters["exact"] = exact;
+  state.counters["seeded"] = seeded;
+  state.counters["Js_sum"] = jerk;
+  state.counters["queries_p50"] = percentile(queries, 0.5);
+  state.counters["queries_p99"] = percentile(queries, 0.99);
+  state.counters["evals_p50"] = percentile(evaluations, 0.5);
+  state.counters["evals_p99"] = percentile(evaluations, 0.99);
+  state.counters["cpu_p50_ms"] = percentile(cpu_ms, 0.5);
+  state.counters["cpu_p99_ms"] = percentile(cpu_ms, 0.99);
+}
+BENCHMARK(BM_ReplanBruteForce)
+    ->Args({600, 0})
+    ->Args({600, 1})
+    ->Args({1000, 0})
+    ->Args({1000, 1})
+    ->Args({1400, 0})
+    ->Args({1400, 1})
+    ->Iterations(200)
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

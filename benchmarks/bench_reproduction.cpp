@@ -8,6 +8,7 @@
 //                      [--map perfect,occupancy] [--precondition on|off|retries] [--plateau-delta
 //                      D]
 //                      [--ground-margin M] [--plan-radius R] [--model-radius R]
+//                      [--warm-start on|off]
 //   bench_reproduction --merge A.csv B.csv ... [--csv FILE] [--md FILE]
 //
 // --cells dense-2 (or sparse-3, mixed-2, ...) runs one modelled-tracking cell; --cells presets
@@ -35,6 +36,7 @@
 // FlightParams' own; the world presets always map their ground).
 // --model-radius R (m): PlannerParams::field_model_radius of every variant (0: the back end
 // reads the field at every evaluation; default: the planner's).
+// --warm-start on|off: PlannerParams::warm_start of every variant (default: the planner's).
 // --plan-radius R (m): PlannerParams::drone_radius of every variant, the clearance the planner
 // certifies (default 0.2 m); success is still judged at MetricsParams' 0.2 m, so R - 0.2 is a
 // margin for the tracking error.
@@ -104,6 +106,8 @@ double g_ground_margin = std::nan("");
 double g_plan_radius = std::nan("");
 /// --model-radius R (NaN: PlannerParams' field_model_radius).
 double g_model_radius = std::nan("");
+/// --warm-start on|off (-1: PlannerParams' warm_start).
+int g_warm_start = -1;
 
 /// The planner of a variant at a cell's S_max: the survey preset, or the clearance-bounded
 /// profile at its defaults, or Table 1 with the paper's policy.
@@ -129,6 +133,7 @@ understory::PlannerParams planner_of(const Variant& variant, double s_max) {
   if (g_plateau_delta >= 0) p.solver.delta = g_plateau_delta;
   if (!std::isnan(g_plan_radius)) p.drone_radius = g_plan_radius;
   if (!std::isnan(g_model_radius)) p.field_model_radius = g_model_radius;
+  if (g_warm_start >= 0) p.warm_start = g_warm_start == 1;
   // fly()'s budget (60 s of wall clock), not PlannerParams' 0.05 s: with the latter a plan
   // that a loaded machine slows past 50 ms ends deadline_exceeded (a late cycle), and the
   // flights depended on the host's load (FlightParams::planner).
@@ -156,8 +161,10 @@ struct Row {
   int stop_violations = 0;
   double max_yaw_rate = 0, max_dp = 0, max_dv = 0, max_dyaw = 0;
   understory::CycleCounts cycles;
-  bool bounded = false;                       ///< a clearance-bounded variant
-  understory::SpeedLimitFlightMetrics limit;  ///< bounded: against its own limit, true d
+  bool bounded = false;                              ///< a clearance-bounded variant
+  understory::SpeedLimitFlightMetrics limit;         ///< bounded: against its own limit, true d
+  long long plan_evaluations = 0, plan_queries = 0;  ///< summed over the flight's plans
+  int warm_seeded = 0;                               ///< plans flown from a warm start
 };
 
 /// The presets of sim/world_presets.hpp beyond dense (dense and sparse fly today's forests).
@@ -222,6 +229,9 @@ Row fly_one(const Cell& cell, const Variant& variant, std::uint64_t seed) {
   row.max_dp = r.max_setpoint_position_step;
   row.max_dv = r.max_setpoint_velocity_step;
   row.max_dyaw = r.max_setpoint_yaw_step;
+  row.plan_evaluations = r.plan_evaluations;
+  row.plan_queries = r.plan_field_queries;
+  row.warm_seeded = r.warm_seeded;
   row.cycles = r.cycles;
   const double final_speed = r.samples.empty() ? 0.0 : r.samples.back().state.velocity.norm();
   row.outcome = understory::classify_flight(r.metrics, r.crashed, final_speed, params.arrival_speed,
@@ -252,7 +262,8 @@ const char* const kCsvHeader =
     "mean_speed_near_cruise,mean_speed_far_cruise,replan_median_ms,replan_p99_ms,replans,"
     "committed_conflicts,outcome,last_plan_status,stop_violations,max_yaw_rate,max_setpoint_dp_m,"
     "max_setpoint_dv_mps,max_setpoint_dyaw_rad,cycles_planned,cycles_kept,cycles_late,"
-    "cycles_failed,cycles_stopping,max_speed_limit_ratio,max_blur_px";
+    "cycles_failed,cycles_stopping,max_speed_limit_ratio,max_blur_px,plan_evaluations,plan_queries,"
+    "warm_seeded";
 
 std::string csv_line(std::size_t job, const Row& r, bool timing) {
   std::ostringstream csv;
@@ -271,6 +282,7 @@ std::string csv_line(std::size_t job, const Row& r, bool timing) {
     csv << r.limit.max_ratio << ',' << r.limit.max_blur_px;
   else
     csv << ',';
+  csv << ',' << r.plan_evaluations << ',' << r.plan_queries << ',' << r.warm_seeded;
   return csv.str();
 }
 
@@ -532,7 +544,13 @@ int main(int argc, char** argv) {
       g_plan_radius = std::atof(argv[i]);
     else if (!std::strcmp(argv[i - 1], "--model-radius"))
       g_model_radius = std::atof(argv[i]);
-    else if (!std::strcmp(argv[i - 1], "--ground-margin"))
+    else if (!std::strcmp(argv[i - 1], "--warm-start")) {
+      if (std::strcmp(argv[i], "on") && std::strcmp(argv[i], "off")) {
+        std::fprintf(stderr, "--warm-start: on or off\n");
+        return 2;
+      }
+      g_warm_start = !std::strcmp(argv[i], "on");
+    } else if (!std::strcmp(argv[i - 1], "--ground-margin"))
       g_ground_margin = std::atof(argv[i]);
     else if (!std::strcmp(argv[i - 1], "--plateau-delta"))
       g_plateau_delta = std::atof(argv[i]);

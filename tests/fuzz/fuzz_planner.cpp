@@ -129,6 +129,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     p.field_model_radius = 0.0;
   else if (model < 96)
     p.field_model_radius = value(in, 0.0, 0.1, 4);
+  // PlannerParams::warm_start: half the inputs plan again from the first plan's state at a
+  // drawn time on it (possibly moved off it), which seeds from the first plan.
+  const bool warm = in.ConsumeBool();
+  p.warm_start = warm;
   Planner planner(p);
   const auto t0 = std::chrono::steady_clock::now();
   const PlanResult r = planner.plan(field, start, goal);
@@ -156,6 +160,21 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const double duration = r.trajectory.duration();
     for (double t = 0; t <= duration; t += p.check_step)
       UNDERSTORY_FUZZ_ASSERT(std::isfinite(field(r.trajectory.position(t), nullptr)), "");
+  }
+  if (warm && r.status == Status::success) {
+    const double tau = r.trajectory.duration() * in.ConsumeFloatingPointInRange<double>(0.0, 1.2);
+    State<double> next;
+    next.position = r.trajectory.position(tau) +
+                    Eigen::Vector3d::Constant(in.ConsumeFloatingPointInRange<double>(-0.2, 0.2));
+    next.velocity = r.trajectory.velocity(tau);
+    next.acceleration = r.trajectory.acceleration(tau);
+    const PlanResult again = planner.plan(field, next, goal, tau);
+    const auto second = understory_test::check_plan(
+        again, forest.trunks(), forest.params().ground_height, next, planner.params());
+    UNDERSTORY_FUZZ_ASSERT(second.error.empty(), second.error.c_str());
+    // A seeded plan is one whose warm candidate passed the post-check.
+    UNDERSTORY_FUZZ_ASSERT(again.warm_start != WarmStart::seeded || again.status == Status::success,
+                           to_string(again.status));
   }
   return 0;
 }

@@ -111,6 +111,15 @@ struct PlannerParams {
   /// paper cells fly 300/300 with it, lengths as short or shorter, but smoothness medians
   /// 0.5% higher in two of six cells (docs/performance.md, "The front half").
   bool astar_line_of_sight = false;
+  /// Warm start across replans: when the start of plan() lies within `resolution` of the
+  /// previous successful plan of this Planner at start_time (a replanning loop that plans
+  /// from its committed reference, as FlightManager does), the first optimisation starts
+  /// from that plan's remainder, resampled at this plan's knots, continued by this plan's
+  /// own extended points past where the remainder ends. If its post-check fails, the plan
+  /// goes on exactly as without a warm start, from the initial fit (PlanResult::warm_start).
+  /// The front end still runs: the extended points give the continuation and the fallback.
+  /// Off by default (docs/planner.md, "Warm start").
+  bool warm_start = false;
   /// Back end on y = L^T x, L L^T = J_s's Hessian + Planner::kPreconditionerShift I
   /// (cost/jerk_preconditioner.hpp): about 5x fewer cost evaluations and field queries per
   /// plan (docs/performance.md, "Query economy"), with different plans (it goes further along

@@ -165,6 +165,13 @@ struct PlanTimings {
   double total_ms = 0.0;
 };
 
+/// What PlannerParams::warm_start did for a plan.
+enum class WarmStart {
+  none,       ///< off, no previous plan, the start not on it, or its end off this plan's path
+  seeded,     ///< the first optimisation started from the previous plan, and it was flown
+  fell_back,  ///< that candidate failed its post-check: the plan went on from the initial fit
+};
+
 struct PlanResult {
   Status status = Status::invalid_parameters;
   std::string message;
@@ -195,10 +202,11 @@ struct PlanResult {
   /// unpreconditioned back end planned again from the initial fit (retries then counts both
   /// passes).
   bool unpreconditioned_fallback = false;
-  int dt_shrinks = 0;             ///< erratum 3 knot-spacing reductions
-  double min_clearance = 0.0;     ///< over the post-check samples (m)
-  double max_speed = 0.0;         ///< m/s
-  double max_acceleration = 0.0;  ///< m/s^2
+  WarmStart warm_start = WarmStart::none;  ///< PlannerParams::warm_start
+  int dt_shrinks = 0;                      ///< erratum 3 knot-spacing reductions
+  double min_clearance = 0.0;              ///< over the post-check samples (m)
+  double max_speed = 0.0;                  ///< m/s
+  double max_acceleration = 0.0;           ///< m/s^2
   /// clearance_bounded policy: max |v| / v_limit(d) over the post-check samples outside the
   /// braking allowance (check_trajectory.hpp); 0 under the paper policy.
   double max_speed_limit_ratio = 0.0;
@@ -663,6 +671,75 @@ class Planner {
       fallback_points_ = candidate.control_points();
     }
     const double initial_dt = candidate.dt();
+    auto record_check = [&](const TrajectoryCheck& check) {
+      r.min_clearance = check.min_clearance;
+      r.max_speed = check.max_speed;
+      r.max_acceleration = check.max_acceleration;
+      r.max_speed_limit_ratio = check.max_speed_limit_ratio;
+    };
+    auto accept_candidate = [&](UniformBSpline<double, 3>& accepted) -> PlanResult& {
+      r.trajectory = std::move(accepted);
+      // The breakdown is a report, not part of the verdict: under the same deadline (polled
+      // per query), so a long trajectory cannot overrun the budget here; if it expires, the
+      // breakdown reads NaN and the checked trajectory is still returned.
+      // It reads the field exactly (no model) in the last optimisation's frame, with its
+      // distance memory: a term the Lipschitz bound proves zero is not queried again.
+      counted.count = &queries.final_cost;
+      const Eigen::Index n = r.trajectory.num_control_points();
+      bool in_memory_frame = memory_valid_;
+      if (in_memory_frame) {
+        resize_buffer(work_points_, 3, n);
+        in_memory_frame = work_points_.cols() == n;
+      }
+      const Eigen::Vector3d frame = in_memory_frame ? memory_origin_ : Eigen::Vector3d::Zero();
+      const detail::LocalFrameField<decltype(counted)> polled{counted, frame, &deadline};
+      memory_.model_radius = 0.0;
+      if (in_memory_frame) work_points_ = r.trajectory.control_points().colwise() - frame;
+      TotalCost<double>(cost_params)
+          .evaluate(polled, in_memory_frame ? work_points_ : r.trajectory.control_points(),
+                    r.trajectory.dt(), work_gradient_, &r.cost,
+                    in_memory_frame ? &memory_ : nullptr);
+      if (params_.warm_start) {
+        warm_previous_ = r.trajectory;
+        warm_start_time_ = start_time;
+        warm_valid_ = warm_previous_.valid();
+      }
+      return finish(Status::success, "ok");
+    };
+
+    // ---- warm start: the previous plan's remainder as the first optimisation's start ----
+    if (params_.warm_start &&
+        warm_start_targets(start, start_time, candidate.dt(), end, r.extended_points)) {
+      FitResult<double> warm_fit = fit_bspline(warm_targets_, start, candidate.dt(), end);
+      if (warm_fit.status == Status::success) {
+        UniformBSpline<double, 3> warm = std::move(warm_fit.spline);
+        precondition_pass_ = preconditioned(0, 0);
+        t_stage = Clock::now();
+        counted.count = &queries.optimisation;
+        const bool optimised = optimise(counted, cost_params, warm, r, deadline);
+        r.timings.optimization_ms += ms_since(t_stage);
+        if (deadline.expired()) return stopped("the optimisation");
+        if (optimised) {
+          t_stage = Clock::now();
+          counted.count = &queries.post_check;
+          const TrajectoryCheck check = post_check(counted, warm, start, start_time, deadline);
+          r.timings.check_ms += ms_since(t_stage);
+          if (check.deadline_expired) return stopped("the post-check");
+          record_check(check);
+          // Any other outcome, a field or sampling failure included, is the cold path's to
+          // meet and name.
+          if (check.collision_free && check.within_limits && check.within_speed_limit &&
+              !check.non_finite && !check.sample_limit_exceeded && !check.invalid_input) {
+            r.warm_start = WarmStart::seeded;
+            return accept_candidate(warm);
+          }
+        }
+        r.warm_start = WarmStart::fell_back;
+        // The cold path below then plans exactly as without the warm start: its memory of
+        // distances starts afresh, as in a plan() without one.
+        memory_valid_ = false;
+      }
+    }
     int optimisations = 0;  // over both passes
     // m, of the last failed post-check: < 0 where the curve may pass through an obstacle
     double last_certified_clearance = std::numeric_limits<double>::infinity();
@@ -696,10 +773,7 @@ class Planner {
         const TrajectoryCheck check = post_check(counted, candidate, start, start_time, deadline);
         r.timings.check_ms += ms_since(t_stage);
         if (check.deadline_expired) return stopped("the post-check");
-        r.min_clearance = check.min_clearance;
-        r.max_speed = check.max_speed;
-        r.max_acceleration = check.max_acceleration;
-        r.max_speed_limit_ratio = check.max_speed_limit_ratio;
+        record_check(check);
         if (check.non_finite)
           return finish(Status::field_non_finite,
                         "the distance field returned NaN or inf along the trajectory");
@@ -707,30 +781,8 @@ class Planner {
           return finish(Status::invalid_parameters,
                         "the post-check cannot sample the trajectory: raise check_step (" +
                             fmt(params_.check_step) + " s) so that duration / check_step <= 1e7");
-        if (check.collision_free && check.within_limits && check.within_speed_limit) {
-          r.trajectory = std::move(candidate);
-          // The breakdown is a report, not part of the verdict: under the same deadline (polled
-          // per query), so a long trajectory cannot overrun the budget here; if it expires, the
-          // breakdown reads NaN and the checked trajectory is still returned.
-          // It reads the field exactly (no model) in the last optimisation's frame, with its
-          // distance memory: a term the Lipschitz bound proves zero is not queried again.
-          counted.count = &queries.final_cost;
-          const Eigen::Index n = r.trajectory.num_control_points();
-          bool in_memory_frame = memory_valid_;
-          if (in_memory_frame) {
-            resize_buffer(work_points_, 3, n);
-            in_memory_frame = work_points_.cols() == n;
-          }
-          const Eigen::Vector3d frame = in_memory_frame ? memory_origin_ : Eigen::Vector3d::Zero();
-          const detail::LocalFrameField<decltype(counted)> polled{counted, frame, &deadline};
-          memory_.model_radius = 0.0;
-          if (in_memory_frame) work_points_ = r.trajectory.control_points().colwise() - frame;
-          TotalCost<double>(cost_params)
-              .evaluate(polled, in_memory_frame ? work_points_ : r.trajectory.control_points(),
-                        r.trajectory.dt(), work_gradient_, &r.cost,
-                        in_memory_frame ? &memory_ : nullptr);
-          return finish(Status::success, "ok");
-        }
+        if (check.collision_free && check.within_limits && check.within_speed_limit)
+          return accept_candidate(candidate);
         if (!check.collision_free) {
           // A sampled point inside the drone radius is a collision and is named so; when only
           // the certification margin fails and the limits fail too, the limits are named (at
@@ -1049,6 +1101,114 @@ class Planner {
     return spline.valid();
   }
 
+  // Where `point` projects onto the polyline `points` (nearest over its segments).
+  struct PolylineFoot {
+    std::size_t segment = 0;  // from points[segment] to points[segment + 1]
+    double along = 0.0;       // m, from points[segment]
+    Eigen::Vector3d offset = Eigen::Vector3d::Zero();           // m, point - foot
+    double distance = std::numeric_limits<double>::infinity();  // m, |offset|
+  };
+  static PolylineFoot polyline_foot(const std::vector<Eigen::Vector3d>& points,
+                                    const Eigen::Vector3d& point) {
+    PolylineFoot best;
+    for (std::size_t i = 0; i + 1 < points.size(); ++i) {
+      const Eigen::Vector3d step = points[i + 1] - points[i];
+      const double length = step.norm();
+      const double along =
+          length > 0.0 ? std::clamp((point - points[i]).dot(step) / length, 0.0, length) : 0.0;
+      const Eigen::Vector3d foot =
+          length > 0.0 ? Eigen::Vector3d(points[i] + step * (along / length)) : points[i];
+      const double d = (point - foot).norm();
+      if (d < best.distance) best = PolylineFoot{i, along, point - foot, d};
+    }
+    return best;
+  }
+
+  // Appends to `out` the points of the polyline reached from `foot` by its own steps
+  // |points[j] - points[j-1]| (j past the foot's segment), each held within `ramp` (m) of
+  // the step before, starting from `first_step` (m); stops at the polyline's end. False if
+  // `out` would exceed max_size.
+  static bool walk_polyline(const std::vector<Eigen::Vector3d>& points, const PolylineFoot& foot,
+                            double first_step, double ramp, std::size_t max_size,
+                            std::vector<Eigen::Vector3d>& out) {
+    double previous_step = first_step;
+    std::size_t i = foot.segment;
+    double into = foot.along;  // m past points[i] along segment i
+    for (std::size_t j = foot.segment + 1; j < points.size(); ++j) {
+      double advance = std::clamp((points[j] - points[j - 1]).norm(), previous_step - ramp,
+                                  previous_step + ramp);
+      previous_step = advance;
+      while (i + 1 < points.size()) {
+        const double length = (points[i + 1] - points[i]).norm();
+        if (into + advance <= length) break;
+        advance -= length - into;
+        into = 0.0;
+        ++i;
+      }
+      if (i + 1 >= points.size()) return true;  // past the polyline's end
+      into += advance;
+      const Eigen::Vector3d step = points[i + 1] - points[i];
+      const double length = step.norm();
+      if (out.size() >= max_size) return false;
+      out.push_back(length > 0.0 ? Eigen::Vector3d(points[i] + step * (into / length)) : points[i]);
+    }
+    return true;
+  }
+
+  // The warm-start fit targets (PlannerParams::warm_start) in warm_targets_, one per knot
+  // time t = k dt of this plan (its field time start_time + t):
+  // - while the previous plan lasts, its positions at those times;
+  // - then as many more as this plan's extended points reach past where those samples end
+  //   (projected onto their polyline, stepping by its own steps within the front end's ramp
+  //   InitialTrajectoryParams::ramp_fraction a_max dt^2 of the samples' last step: the front
+  //   end times its steps from this plan's start, not from the previous plan's speed there).
+  //   The end's control points are fixed by the fit (cost_params_from), so a kink there would
+  //   be flown: with a free end they continue the previous plan's end at its end velocity
+  //   (the usual shift-and-extend of a receding horizon), and with a stop end they run beside
+  //   the polyline at the samples' end's offset from it, shrinking to zero at the goal, which
+  //   is the last target.
+  // False (a cold start) when there is no previous plan, the start is more than `resolution`
+  // from it at start_time, or the samples end more than a full step (s_max dt) from the
+  // extended polyline (this plan's path goes another way).
+  bool warm_start_targets(const State<double>& start, double start_time, double dt,
+                          EndCondition end, const std::vector<Eigen::Vector3d>& extended) {
+    if (!warm_valid_ || extended.size() < 2 || !(dt > 0.0)) return false;
+    const double tau0 = start_time - warm_start_time_;  // s, on the previous plan
+    const double duration = warm_previous_.duration();
+    if (!(tau0 >= 0.0 && tau0 < duration)) return false;
+    if (!((warm_previous_.position(tau0) - start.position).norm() <= params_.resolution))
+      return false;
+    warm_targets_.clear();
+    const std::size_t max_targets = kMaxKnots - 2;
+    for (std::size_t k = 0; tau0 + double(k) * dt <= duration; ++k) {
+      if (warm_targets_.size() >= max_targets) return false;
+      warm_targets_.push_back(warm_previous_.position(tau0 + double(k) * dt));
+    }
+    const PolylineFoot foot = polyline_foot(extended, warm_targets_.back());
+    if (!(foot.distance <= params_.s_max * dt)) return false;
+    const std::size_t samples = warm_targets_.size();
+    const double last_step = samples >= 2
+                                 ? (warm_targets_[samples - 1] - warm_targets_[samples - 2]).norm()
+                                 : params_.s_max * dt;
+    const double ramp = InitialTrajectoryParams{}.ramp_fraction * params_.a_max * dt * dt;
+    if (!walk_polyline(extended, foot, last_step, ramp, max_targets, warm_targets_)) return false;
+    const std::size_t tail = warm_targets_.size() - samples;
+    const Eigen::Vector3d end_position = warm_previous_.position(duration);
+    const Eigen::Vector3d end_velocity = warm_previous_.velocity(duration);
+    for (std::size_t k = 0; k < tail; ++k) {
+      Eigen::Vector3d& target = warm_targets_[samples + k];
+      if (end == EndCondition::stop)
+        target += (1.0 - double(k + 1) / double(tail + 1)) * foot.offset;
+      else
+        target = end_position + end_velocity * (tau0 + double(samples + k) * dt - duration);
+    }
+    if (end == EndCondition::stop && warm_targets_.back() != extended.back()) {
+      if (warm_targets_.size() >= max_targets) return false;
+      warm_targets_.push_back(extended.back());
+    }
+    return warm_targets_.size() >= (end == EndCondition::stop ? 4u : 2u);
+  }
+
   // The post-check of one candidate: check_trajectory() with the planner's parameters. A
   // start state already beyond a limit cannot be undone at t = 0 (q0..q2 are fixed by it);
   // the check then holds the trajectory to the start's value instead.
@@ -1099,6 +1259,11 @@ class Planner {
   bool precondition_pass_ = false;    // the next optimise() works on y = L^T x
   Eigen::Matrix3Xd fallback_points_;  // the initial fit's control points, for the second pass
   std::vector<Eigen::Vector3d> stretch_targets_;
+  // PlannerParams::warm_start: this Planner's last successful plan and its start_time (s).
+  UniformBSpline<double, 3> warm_previous_;
+  double warm_start_time_ = 0.0;
+  bool warm_valid_ = false;
+  std::vector<Eigen::Vector3d> warm_targets_;
 };
 
 }  // namespace understory

@@ -219,7 +219,12 @@ struct FlightResult {
   double fault_trunk_time_s = std::numeric_limits<double>::quiet_NaN();
   double fault_trunk_speed_mps = std::numeric_limits<double>::quiet_NaN();
   int injected_plan_faults = 0;  ///< plans made late or failed by FlightFaults
-  bool crashed = false;          ///< true clearance fell below the drone radius
+  // The planner's work over every plan() of the flight (deterministic, unlike the times).
+  long long plan_evaluations = 0;    ///< cost evaluations (PlanResult::solver_evaluations)
+  long long plan_field_queries = 0;  ///< field calls (PlanResult::field_queries.total())
+  int warm_seeded = 0;     ///< plans flown from the previous plan (PlannerParams::warm_start)
+  int warm_fell_back = 0;  ///< warm starts whose candidate failed its post-check
+  bool crashed = false;    ///< true clearance fell below the drone radius
   // Moving obstacles (zero / +inf without them). metrics.collision_free and metrics.success
   // also require min_moving_clearance_m >= the drone radius; metrics.min_clearance_m stays the
   // clearance to trunks and ground.
@@ -361,6 +366,10 @@ inline FlightResult fly(const World& world_in, const std::vector<MovingBox<doubl
   int failures_left = params.faults.plan_failures;
   bool timeout_done = false;
   manager.set_plan_hook([&](double now, PlanResult& r, double& elapsed_s) {
+    out.plan_evaluations += r.solver_evaluations;
+    out.plan_field_queries += static_cast<long long>(r.field_queries.total());
+    out.warm_seeded += r.warm_start == WarmStart::seeded;
+    out.warm_fell_back += r.warm_start == WarmStart::fell_back;
     if (!timeout_done && now + 1e-12 >= params.faults.plan_timeout_at_s) {
       timeout_done = true;
       elapsed_s = 1.0;
