@@ -114,11 +114,18 @@ struct PlannerParams {
   /// Warm start across replans: when the start of plan() lies within `resolution` of the
   /// previous successful plan of this Planner at start_time (a replanning loop that plans
   /// from its committed reference, as FlightManager does), the first optimisation starts
-  /// from that plan's remainder, resampled at this plan's knots, continued by this plan's
-  /// own extended points past where the remainder ends. If its post-check fails, the plan
-  /// goes on exactly as without a warm start, from the initial fit (PlanResult::warm_start).
-  /// The front end still runs: the extended points give the continuation and the fallback.
-  /// Off by default (docs/planner.md, "Warm start").
+  /// from that plan's remainder, resampled at this plan's knots and continued at its end
+  /// velocity as far as this plan's own extended points reach. If that candidate fails its
+  /// post-check, the plan goes on from the initial fit exactly as without a warm start
+  /// (PlanResult::warm_start says which). The front end still runs: it decides whether the
+  /// previous plan still goes this plan's way, how far the plan reaches, and the fallback.
+  /// BM_ReplanBruteForce (10 replans 0.1 s apart per problem) at 600 / 1000 / 1400 trees/ha:
+  /// CPU per replan p50 0.55x / 0.52x / 0.50x, p99 0.62x / 0.91x / 0.94x, evaluations p50
+  /// 105 -> 22 / 123 -> 25 / 149 -> 33, same or more exact successes. Off by default: over
+  /// 830 simulated flights, 826 successes against 827 and 4 grazes against 2, lengths 0.1-0.7%
+  /// longer in all cells but one, and the survey variant's flights less smooth (integrated
+  /// jerk 1.2-1.5x), where a map update makes the loop switch between the continued plan and a
+  /// fresh one (docs/planner.md, "Warm start").
   bool warm_start = false;
   /// Back end on y = L^T x, L L^T = J_s's Hessian + Planner::kPreconditionerShift I
   /// (cost/jerk_preconditioner.hpp): about 5x fewer cost evaluations and field queries per
