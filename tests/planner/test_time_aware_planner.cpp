@@ -222,3 +222,41 @@ TEST_CASE("planner: when the conservative windows wall the drone in, A* retries 
   // A static field never takes the retry.
   CHECK_FALSE(planner.plan(open, start, Vec(6.0, 0.0, 1.0)).optimistic_window);
 }
+
+TEST_CASE(
+    "planner: warm start in a replanning loop with a crossing cube: every success clears "
+    "the true cube",
+    "[planner][time][warm_start]") {
+  const Open open;
+  PlannerParams params;
+  params.warm_start = true;
+  int seeded = 0, successes = 0;
+  for (const double speed : {0.5, 1.0, 2.0}) {
+    Planner planner(params);
+    State<double> start;
+    start.position = Vec(0, 0, 1);
+    const Vec goal(12.0, 0.0, 1.0);
+    double t = 10.0;  // s, field time
+    const PlanResult straight = Planner(params).plan(open, start, goal, t);
+    REQUIRE(straight.status == Status::success);
+    // On the straight line at x = 4 when the straight plan gets there.
+    const MovingObstacle<double> cube = cube_crossing(4.0, t + time_at_x(straight, 4.0), speed);
+    const DynamicField<Open> field(open, {cube});
+    for (int c = 0; c < 30; ++c, t += 0.1) {
+      const PlanResult r = planner.plan(field, start, goal, t);
+      INFO("cube " << speed << " m/s, cycle " << c << ": " << understory::to_string(r.status));
+      if (r.warm_start == understory::WarmStart::seeded) {
+        ++seeded;
+        REQUIRE(r.status == Status::success);
+      }
+      if (!r) break;
+      ++successes;
+      REQUIRE(min_true_clearance(r, cube) >= params.drone_radius);
+      start.position = r.trajectory.position(0.1);
+      start.velocity = r.trajectory.velocity(0.1);
+      start.acceleration = r.trajectory.acceleration(0.1);
+    }
+  }
+  std::printf("warm start with a crossing cube: %d successes, %d seeded\n", successes, seeded);
+  CHECK(seeded > successes / 2);
+}
