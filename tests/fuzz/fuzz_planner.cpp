@@ -133,6 +133,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   // drawn time on it (possibly moved off it), which seeds from the first plan.
   const bool warm = in.ConsumeBool();
   p.warm_start = warm;
+  p.warm_start_cold_plans = in.ConsumeIntegralInRange<int>(-1, 6);  // -1 invalid
   Planner planner(p);
   const auto t0 = std::chrono::steady_clock::now();
   const PlanResult r = planner.plan(field, start, goal);

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "understory/field/cylinder_forest.hpp"
@@ -148,6 +149,7 @@ TEST_CASE("warm start applies only where the start lies on the previous plan at 
   const understory::CylinderForest<double> forest(trunks);
   PlannerParams params;
   params.warm_start = true;
+  params.warm_start_cold_plans = 0;  // the rest after a cold plan: its own test below
   Planner planner(params);
   State<double> start;
   start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
@@ -243,4 +245,55 @@ TEST_CASE(
   std::printf("warm start, a trunk on the previous plan: %d seeded, %d fell back\n", seeded,
               fell_back);
   CHECK(fell_back > 0);  // the fallback's identity above was exercised
+}
+
+TEST_CASE(
+    "warm start: after a plan that did not continue the previous one, "
+    "warm_start_cold_plans plans start cold",
+    "[planner][warm_start]") {
+  const std::vector<Trunk<double>> trunks = {{Eigen::Vector2d(4.0, 0.3), 0.2, -2.0, 10.0}};
+  const understory::CylinderForest<double> forest(trunks);
+  State<double> start;
+  start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
+  const Eigen::Vector3d goal(20.0, 0.0, 1.0);
+  for (const int rest : {0, 1, 3}) {
+    PlannerParams params;
+    params.warm_start = true;
+    params.warm_start_cold_plans = rest;
+    Planner planner(params);
+    PlanResult r = planner.plan(forest, start, goal, 0.0);
+    REQUIRE(r.status == Status::success);
+    // Half a metre off the plan: not a continuation, so the next `rest` plans start cold
+    // even on the newest plan.
+    State<double> off = state_at(r, 0.1);
+    off.position.y() += 0.5;
+    r = planner.plan(forest, off, goal, 0.1);
+    REQUIRE(r.status == Status::success);
+    REQUIRE(r.warm_start == WarmStart::none);
+    double t = 0.1;
+    for (int k = 0; k < rest; ++k) {
+      const State<double> on = state_at(r, 0.1);
+      t += 0.1;
+      r = planner.plan(forest, on, goal, t);
+      INFO("rest " << rest << ", plan " << k);
+      REQUIRE(r.status == Status::success);
+      CHECK(r.warm_start == WarmStart::none);
+    }
+    r = planner.plan(forest, state_at(r, 0.1), goal, t + 0.1);
+    REQUIRE(r.status == Status::success);
+    CHECK(r.warm_start == WarmStart::seeded);
+  }
+}
+
+TEST_CASE("warm start: warm_start_cold_plans out of range is invalid_parameters",
+          "[planner][warm_start]") {
+  for (const int bad : {-1, 1000001}) {
+    PlannerParams params;
+    params.warm_start_cold_plans = bad;
+    const understory::CylinderForest<double> open_field(std::vector<Trunk<double>>{});
+    State<double> start;
+    const PlanResult r = Planner(params).plan(open_field, start, Eigen::Vector3d(5, 0, 0));
+    CHECK(r.status == Status::invalid_parameters);
+    CHECK(r.message.find("warm_start_cold_plans") != std::string::npos);
+  }
 }

@@ -127,6 +127,13 @@ struct PlannerParams {
   /// jerk 1.2-1.5x), where a map update makes the loop switch between the continued plan and a
   /// fresh one (docs/planner.md, "Warm start").
   bool warm_start = false;
+  /// With warm_start: after a plan that did not continue the previous one (its candidate
+  /// failed the post-check, or the path went another way), this many plans start cold before
+  /// the warm start applies again, in [0, 1e6]. A map update that blocks the previous plan
+  /// then gives one switch to the fresh plans, not an alternation between them and plans
+  /// continued from the previous one (docs/planner.md, "Warm start"). 5 plans are 0.5 s at
+  /// FlightManager's 10 Hz.
+  int warm_start_cold_plans = 5;
   /// Back end on y = L^T x, L L^T = J_s's Hessian + Planner::kPreconditionerShift I
   /// (cost/jerk_preconditioner.hpp): about 5x fewer cost evaluations and field queries per
   /// plan (docs/performance.md, "Query economy"), with different plans (it goes further along

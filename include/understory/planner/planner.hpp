@@ -362,6 +362,8 @@ class Planner {
              " dt attempts: need log(min_dt_fraction) / log(dt_shrink) <= " +
              std::to_string(kMaxDtAttempts);
     if (!(p.max_retries >= 0 && p.max_retries <= 1000)) return "max_retries must be in [0, 1000]";
+    if (!(p.warm_start_cold_plans >= 0 && p.warm_start_cold_plans <= 1000000))
+      return "warm_start_cold_plans must be in [0, 1000000]";
     if (!(p.collision_weight_raise >= 1 && p.collision_weight_raise <= 1000))
       return "collision_weight_raise must be in [1, 1000]";
     if (!(p.time_stretch > 1 && p.time_stretch <= 10)) return "time_stretch must be in (1, 10]";
@@ -708,7 +710,12 @@ class Planner {
     };
 
     // ---- warm start: the previous plan's remainder as the first optimisation's start ----
-    if (params_.warm_start &&
+    // After a plan that could not continue the previous one, the next warm_start_cold_plans
+    // plans start cold: the loop settles on the fresh plans before it continues them, instead
+    // of switching between the two (docs/planner.md, "Warm start").
+    const bool resting = params_.warm_start && cold_plans_left_ > 0;
+    if (resting) --cold_plans_left_;
+    if (params_.warm_start && !resting &&
         warm_start_targets(start, start_time, candidate.dt(), end, r.extended_points)) {
       FitResult<double> warm_fit = fit_bspline(warm_targets_, start, candidate.dt(), end);
       if (warm_fit.status == Status::success) {
@@ -740,6 +747,8 @@ class Planner {
         memory_valid_ = false;
       }
     }
+    if (params_.warm_start && !resting && warm_valid_ && r.warm_start != WarmStart::seeded)
+      cold_plans_left_ = params_.warm_start_cold_plans;
     int optimisations = 0;  // over both passes
     // m, of the last failed post-check: < 0 where the curve may pass through an obstacle
     double last_certified_clearance = std::numeric_limits<double>::infinity();
@@ -1263,6 +1272,7 @@ class Planner {
   UniformBSpline<double, 3> warm_previous_;
   double warm_start_time_ = 0.0;
   bool warm_valid_ = false;
+  int cold_plans_left_ = 0;  // plans still to start cold (PlannerParams::warm_start_cold_plans)
   std::vector<Eigen::Vector3d> warm_targets_;
 };
 
