@@ -120,12 +120,12 @@ struct PlannerParams {
   /// (PlanResult::warm_start says which). The front end still runs: it decides whether the
   /// previous plan still goes this plan's way, how far the plan reaches, and the fallback.
   /// BM_ReplanBruteForce (10 replans 0.1 s apart per problem) at 600 / 1000 / 1400 trees/ha:
-  /// CPU per replan p50 0.55x / 0.52x / 0.50x, p99 0.62x / 0.91x / 0.94x, evaluations p50
-  /// 105 -> 22 / 123 -> 25 / 149 -> 33, same or more exact successes. Off by default: over
-  /// 830 simulated flights, 826 successes against 827 and 4 grazes against 2, lengths 0.1-0.7%
-  /// longer in all cells but one, and the survey variant's flights less smooth (integrated
-  /// jerk 1.2-1.5x), where a map update makes the loop switch between the continued plan and a
-  /// fresh one (docs/planner.md, "Warm start").
+  /// CPU per replan p50 0.56x / 0.53x / 0.52x, p99 0.72x / 0.98x / 0.98x, evaluations p50
+  /// 105 -> 22 / 123 -> 26 / 149 -> 36, same or more exact successes. Off by default: over
+  /// 830 simulated flights, 826 successes against 827, 4 grazes against 2 and 17 passes within
+  /// 0.25 m of a trunk against 13, lengths 0.02-0.5% longer, integrated jerk 0.54-0.87x in the
+  /// paper cells' full variant but 0.93-1.21x in the survey variant (docs/planner.md, "Warm
+  /// start").
   bool warm_start = false;
   /// With warm_start: after a plan that did not continue the previous one (its candidate
   /// failed the post-check, or the path went another way), this many plans start cold before
