@@ -5,12 +5,15 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "understory/field/cylinder_forest.hpp"
 #include "understory/planner/planner.hpp"
+
+#include "../fuzz/plan_invariants.hpp"
 
 using understory::Planner;
 using understory::PlannerParams;
@@ -23,18 +26,9 @@ using understory::WarmStart;
 namespace {
 
 // Independent exact clearance: brute force over every trunk (vertical cylinder, capped at
-// base/top), not CylinderForest's.
+// base/top), not CylinderForest's; no ground.
 double exact_clearance(const std::vector<Trunk<double>>& trunks, const Eigen::Vector3d& p) {
-  double best = std::numeric_limits<double>::infinity();
-  for (const auto& t : trunks) {
-    const double radial = (p.head<2>() - t.center).norm() - t.radius;
-    const double axial = std::max(t.base - p.z(), p.z() - t.top);
-    const double d = (radial <= 0 && axial <= 0)
-                         ? std::max(radial, axial)
-                         : std::hypot(std::max(radial, 0.0), std::max(axial, 0.0));
-    best = std::min(best, d);
-  }
-  return best;
+  return understory_test::exact_world_clearance(trunks, std::nullopt, p);
 }
 
 // Non-overlapping trunks at `density_per_ha` over x in [-3, 24] m, |y| <= 6 m, none within
