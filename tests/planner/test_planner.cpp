@@ -7,6 +7,7 @@
 #include <random>
 #include <vector>
 
+#include "random_trunks.hpp"
 #include "understory/field/cylinder_forest.hpp"
 #include "understory/field/voxel_esdf.hpp"
 #include "understory/planner/planner.hpp"
@@ -56,28 +57,6 @@ struct NanSlabField {
     return (p.x() > 2.0 && p.x() < 2.5) ? std::numeric_limits<double>::quiet_NaN() : 100.0;
   }
 };
-
-std::vector<Trunk<double>> random_trunks(std::mt19937_64& rng, double density_per_ha,
-                                         const Eigen::Vector3d& start,
-                                         const Eigen::Vector3d& goal) {
-  std::uniform_real_distribution<double> ux(-3.0, 12.0), uy(-6.0, 6.0), ur(0.1, 0.2);
-  const int count = static_cast<int>(density_per_ha * 15.0 * 12.0 / 10000.0);
-  std::vector<Trunk<double>> trunks;
-  int tries = 0;
-  while (static_cast<int>(trunks.size()) < count && tries++ < 100000) {
-    Trunk<double> t;
-    t.center = Eigen::Vector2d(ux(rng), uy(rng));
-    t.radius = ur(rng);
-    t.base = -2.0;
-    t.top = 10.0;
-    if ((t.center - start.head<2>()).norm() < 1.5 || (t.center - goal.head<2>()).norm() < 1.5)
-      continue;
-    bool overlaps = false;
-    for (const auto& o : trunks) overlaps |= (o.center - t.center).norm() < 1.2;
-    if (!overlaps) trunks.push_back(t);
-  }
-  return trunks;
-}
 
 void require_continuous_with_start(const PlanResult& r, const State<double>& s) {
   REQUIRE((r.trajectory.position(0.0) - s.position).norm() < 1e-9);
@@ -214,7 +193,8 @@ TEST_CASE("200 seeded random forests: every success is safe, continuous and with
     const double heading = 0.6 * (unit(rng) - 0.5);
     start.velocity = speed * Eigen::Vector3d(std::cos(heading), std::sin(heading), 0.0);
     const Eigen::Vector3d goal(5.0 + 4.0 * unit(rng), 4.0 * (unit(rng) - 0.5), 0.5 + unit(rng));
-    const auto trunks = random_trunks(rng, density, start.position, goal);
+    const auto trunks =
+        understory_test::random_trunks(rng, density, -3.0, 12.0, {start.position, goal});
     const understory::CylinderForest<double> forest(trunks);
     const PlanResult r = planner.plan(forest, start, goal);
     ++counts[r.status];

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "random_trunks.hpp"
 #include "understory/field/cylinder_forest.hpp"
 #include "understory/planner/planner.hpp"
 
@@ -29,28 +30,6 @@ namespace {
 // base/top), not CylinderForest's; no ground.
 double exact_clearance(const std::vector<Trunk<double>>& trunks, const Eigen::Vector3d& p) {
   return understory_test::exact_world_clearance(trunks, std::nullopt, p);
-}
-
-// Non-overlapping trunks at `density_per_ha` over x in [-3, 24] m, |y| <= 6 m, none within
-// 1.5 m of the start.
-std::vector<Trunk<double>> random_trunks(std::mt19937_64& rng, double density_per_ha,
-                                         const Eigen::Vector3d& start) {
-  std::uniform_real_distribution<double> ux(-3.0, 24.0), uy(-6.0, 6.0), ur(0.1, 0.2);
-  const int count = static_cast<int>(density_per_ha * 27.0 * 12.0 / 10000.0);
-  std::vector<Trunk<double>> trunks;
-  int tries = 0;
-  while (static_cast<int>(trunks.size()) < count && tries++ < 100000) {
-    Trunk<double> t;
-    t.center = Eigen::Vector2d(ux(rng), uy(rng));
-    t.radius = ur(rng);
-    t.base = -2.0;
-    t.top = 10.0;
-    if ((t.center - start.head<2>()).norm() < 1.5) continue;
-    bool overlaps = false;
-    for (const auto& o : trunks) overlaps |= (o.center - t.center).norm() < 1.2;
-    if (!overlaps) trunks.push_back(t);
-  }
-  return trunks;
 }
 
 State<double> state_at(const PlanResult& r, double t) {
@@ -85,7 +64,8 @@ TEST_CASE(
     State<double> start;
     start.position = Eigen::Vector3d(0.0, 0.0, 1.0);
     const Eigen::Vector3d goal(20.0, 0.0, 1.0);
-    const auto trunks = random_trunks(rng, 900.0 + 50.0 * w, start.position);
+    const auto trunks =
+        understory_test::random_trunks(rng, 900.0 + 50.0 * w, -3.0, 24.0, {start.position});
     const understory::CylinderForest<double> forest(trunks);
     Planner warm(params), cold(cold_params);
     double t = 0.0;
